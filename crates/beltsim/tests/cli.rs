@@ -22,7 +22,7 @@ fn tmp(name: &str) -> PathBuf {
 fn check_prints_the_derived_numbers() {
     let o = beltsim()
         .arg("check")
-        .arg(root().join("configs/paper/default.toml"))
+        .arg(root().join("configs/paper/scenes/default.toml"))
         .output()
         .expect("run");
     let s = String::from_utf8_lossy(&o.stdout);

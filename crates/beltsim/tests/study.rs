@@ -26,7 +26,7 @@ fn tmp(name: &str) -> PathBuf {
 
 /// A study file in `dir`: `points` frequencies x `seeds`, short runs of `cycles` cycles.
 fn study(dir: &Path, name: &str, freqs: &[f64], seeds: u32, cycles: u64) -> PathBuf {
-    let scene = root().join("configs/paper/default.toml");
+    let scene = root().join("configs/paper/scenes/default.toml");
     let values: Vec<String> = freqs.iter().map(|f| format!("{f:.1}")).collect();
     let text = format!(
         "[study]\nname = \"{name}\"\nscene = \"{}\"\nseeds = {seeds}\nretries = 2\n\
