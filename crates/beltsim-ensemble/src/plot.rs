@@ -19,7 +19,7 @@ pub struct Curve {
 }
 
 /// Colours of successive curves.
-const PALETTE: [[u8; 3]; 8] = [
+const PALETTE: [[u8; 3]; 12] = [
     [31, 119, 180],
     [214, 39, 40],
     [44, 160, 44],
@@ -28,6 +28,10 @@ const PALETTE: [[u8; 3]; 8] = [
     [23, 190, 207],
     [140, 86, 75],
     [127, 127, 127],
+    [188, 189, 34],
+    [0, 0, 0],
+    [247, 129, 191],
+    [102, 194, 165],
 ];
 
 const W: usize = 900;
@@ -329,4 +333,163 @@ fn encode(path: &Path, px: &[u8]) -> Result<()> {
         w.write_image_data(px).context("png data")?;
     }
     std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// A picture of the system in the lab frame, lengths in units of `<d>`: discs (a snapshot),
+/// velocity arrows and paths (trajectories), with the belt as a line.
+#[derive(Clone, Debug, Default)]
+pub struct Frame {
+    /// Periodic width L (`<d>`): x is drawn in `[0, L)`.
+    pub width_d: f64,
+    /// Discs: centre x, centre z, radius (`<d>`), and a colour value in `[0, 1]` (speed).
+    pub discs: Vec<[f64; 4]>,
+    /// Arrows: start x, z and extent dx, dz (`<d>`).
+    pub arrows: Vec<[f64; 4]>,
+    /// Paths (x unwrapped, z) (`<d>`): drawn wrapped into `[0, L)`.
+    pub paths: Vec<Vec<(f64, f64)>>,
+    /// Belt height (`<d>`), if known.
+    pub belt_z_d: Option<f64>,
+}
+
+/// Blue (0) to red (1).
+fn heat(t: f64) -> [u8; 3] {
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    [(40.0 + 215.0 * t) as u8, 60, (255.0 * (1.0 - t)) as u8]
+}
+
+/// Draw `frame` with equal scales on both axes and write a PNG.
+pub fn write_frame_png(path: &Path, title: &str, frame: &Frame) -> Result<()> {
+    let mut c = Canvas::new();
+    let l = if frame.width_d.is_finite() && frame.width_d > 0.0 {
+        frame.width_d
+    } else {
+        1.0
+    };
+    let wrap = |x: f64| x.rem_euclid(l);
+    let zs = frame
+        .discs
+        .iter()
+        .flat_map(|d| [d[1] - d[2], d[1] + d[2]])
+        .chain(frame.paths.iter().flatten().map(|p| p.1))
+        .chain(frame.belt_z_d)
+        .filter(|z| z.is_finite());
+    let (mut z0, mut z1) = range(zs);
+    z0 = z0.min(frame.belt_z_d.unwrap_or(z0) - 0.5);
+    z1 = z1.max(z0 + 1.0);
+    let (pw, ph) = ((W - LEFT - RIGHT) as f64, (H - TOP - BOTTOM) as f64);
+    let s = (pw / l).min(ph / (z1 - z0));
+    let sx = |x: f64| LEFT as f64 + x * s;
+    let sy = |z: f64| (H - BOTTOM) as f64 - (z - z0) * s;
+    let black = [0, 0, 0];
+    // Frame of the periodic cell and z ticks.
+    let (xl, xr, yt, yb) = (sx(0.0), sx(l), sy(z1), sy(z0));
+    for (a, b, cc, d) in [
+        (xl, yt, xr, yt),
+        (xl, yb, xr, yb),
+        (xl, yt, xl, yb),
+        (xr, yt, xr, yb),
+    ] {
+        c.line(a, b, cc, d, black, 2);
+    }
+    let zs = nice_step(z1 - z0, 6.0);
+    let mut t = (z0 / zs).ceil() * zs;
+    while t <= z1 {
+        let l = tick_label(t, zs);
+        c.line(xl - 6.0, sy(t), xl, sy(t), black, 1);
+        c.text(
+            xl as i64 - 10 - Canvas::text_width(&l),
+            sy(t) as i64 - 5,
+            &l,
+            black,
+        );
+        t += zs;
+    }
+    let xs = nice_step(l, 5.0);
+    let mut t = 0.0;
+    while t <= l + 1e-9 {
+        let lb = tick_label(t, xs);
+        c.line(sx(t), yb, sx(t), yb + 6.0, black, 1);
+        c.text(
+            sx(t) as i64 - Canvas::text_width(&lb) / 2,
+            yb as i64 + 10,
+            &lb,
+            black,
+        );
+        t += xs;
+    }
+    if let Some(b) = frame.belt_z_d {
+        c.line(xl, sy(b), xr, sy(b), [90, 90, 90], 3);
+    }
+    // Paths, broken where they wrap.
+    for (k, p) in frame.paths.iter().enumerate() {
+        let col = PALETTE[k % PALETTE.len()];
+        for w in p.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if !(a.0.is_finite() && a.1.is_finite() && b.0.is_finite() && b.1.is_finite()) {
+                continue;
+            }
+            let (xa, xb) = (wrap(a.0), wrap(a.0) + (b.0 - a.0));
+            c.line(sx(xa), sy(a.1), sx(xb), sy(b.1), col, 1);
+            if !(0.0..l).contains(&xb) {
+                let shift = if xb >= l { -l } else { l };
+                c.line(sx(xa + shift), sy(a.1), sx(xb + shift), sy(b.1), col, 1);
+            }
+        }
+    }
+    // Discs: filled, with a dark rim; copies across the periodic boundary.
+    for d in &frame.discs {
+        let (x, z, r) = (wrap(d[0]), d[1], d[2]);
+        if !(x.is_finite() && z.is_finite() && r.is_finite()) {
+            continue;
+        }
+        let col = heat(d[3]);
+        for shift in [-l, 0.0, l] {
+            let (cx, cy, pr) = (sx(x + shift), sy(z), r * s);
+            if cx + pr < xl || cx - pr > xr {
+                continue;
+            }
+            let ri = pr.ceil() as i64;
+            for dy in -ri..=ri {
+                for dx in -ri..=ri {
+                    let q = ((dx * dx + dy * dy) as f64).sqrt();
+                    let px = cx as i64 + dx;
+                    if q <= pr && (px as f64) >= xl && (px as f64) <= xr {
+                        let rim = q > pr - 1.5;
+                        c.set(px, cy as i64 + dy, if rim { [30, 30, 30] } else { col });
+                    }
+                }
+            }
+        }
+    }
+    for a in &frame.arrows {
+        let (x, z) = (wrap(a[0]), a[1]);
+        let (x2, z2) = (x + a[2], z + a[3]);
+        c.line(sx(x), sy(z), sx(x2), sy(z2), black, 1);
+        let (dx, dz) = (a[2], a[3]);
+        let n = dx.hypot(dz);
+        if n > 1e-12 {
+            let (ux, uz) = (dx / n, dz / n);
+            let h = 0.25_f64.min(0.4 * n);
+            for sgn in [-1.0, 1.0] {
+                let (hx, hz) = (
+                    x2 - h * (ux + sgn * 0.5 * uz),
+                    z2 - h * (uz - sgn * 0.5 * ux),
+                );
+                c.line(sx(x2), sy(z2), sx(hx), sy(hz), black, 1);
+            }
+        }
+    }
+    c.text(LEFT as i64, 15, title, black);
+    c.text(
+        LEFT as i64 + (pw as i64 - Canvas::text_width("x [<d>]")) / 2,
+        (H - 30) as i64,
+        "x [<d>]",
+        black,
+    );
+    c.text(10, (TOP - 20) as i64, "z [<d>]", black);
+    encode(path, &c.px)
 }

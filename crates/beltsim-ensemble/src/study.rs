@@ -47,6 +47,30 @@ pub struct StudyMeta {
     /// Free text.
     #[serde(default)]
     pub description: String,
+    /// Adaptive ensembles (`[study.target]`): seeds are added point by point until the targets
+    /// are met, `max_seeds` is reached or the time budget runs out. Absent: every point runs
+    /// `seeds` seeds (the default).
+    #[serde(default)]
+    pub target: Option<Target>,
+}
+
+/// Targets of an adaptive study. A point's ensemble starts with `seeds` seeds and doubles
+/// (up to `max_seeds`) while a target is not met.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    /// Standard error of the point's V_x across seeds to reach (m/s).
+    #[serde(default)]
+    pub vx_sem_m_s: Option<f64>,
+    /// Largest standard error of rho(z) over the bins to reach (1/`<d>`^2).
+    #[serde(default)]
+    pub rho_sem_per_d2: Option<f64>,
+    /// Most seeds per point (default 8x `seeds`).
+    #[serde(default)]
+    pub max_seeds: Option<u32>,
+    /// Wall-clock budget of the study (s): past it no seeds are added (runs under way finish).
+    #[serde(default)]
+    pub budget_s: Option<f64>,
 }
 
 fn default_seeds() -> u32 {
@@ -88,6 +112,14 @@ pub struct Axis {
     /// `[first, last, count]`, evenly spaced.
     #[serde(default)]
     pub linspace: Option<(f64, f64, u32)>,
+    /// Optional panel name of each value (one per value): the profile plots draw the points of
+    /// one panel together, `profile_rho_<panel>.png`, as the paper's figures group them.
+    #[serde(default)]
+    pub panels: Vec<String>,
+    /// Optional legend text of each value (one per value), e.g. `"f=10 Hz"`; the default is
+    /// `key=value`.
+    #[serde(default)]
+    pub labels: Vec<String>,
 }
 
 /// A named set of extra overrides, e.g. `[profile.quick]` for a short test version.
@@ -127,12 +159,18 @@ pub struct Point {
     pub numeric: Vec<Option<f64>>,
     /// All overrides of this point (the study's, the profile's, then the axes').
     pub overrides: Vec<String>,
+    /// Panel of the figure it belongs to (from the axes' `panels`, joined by `-`), if any.
+    #[serde(default)]
+    pub panel: Option<String>,
+    /// Legend text of each coordinate, where its axis gives `labels`.
+    #[serde(default)]
+    pub labels: Vec<Option<String>>,
 }
 
 /// One run: a point and a seed.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RunSpec {
-    /// Run id, `point * seeds + k`.
+    /// Run id, `point * runs_per_point + k`.
     pub id: u32,
     /// Point index.
     pub point: u32,
@@ -165,6 +203,21 @@ pub struct Plan {
     pub runs: Vec<RunSpec>,
     /// Profile bins of the scene (the same for every point unless an axis changes them).
     pub bins: usize,
+    /// Adaptive targets; with them `runs` holds `max_seeds` runs per point, of which the first
+    /// `seeds` start and the rest are added while a target is not met.
+    #[serde(default)]
+    pub target: Option<Target>,
+}
+
+impl Plan {
+    /// Runs per point in `runs`: `seeds`, or `max_seeds` of an adaptive study.
+    pub fn runs_per_point(&self) -> u32 {
+        self.target
+            .as_ref()
+            .and_then(|t| t.max_seeds)
+            .unwrap_or(self.seeds)
+            .max(self.seeds)
+    }
 }
 
 /// A study error, with the file and the key (like [`SceneError`]).
@@ -176,6 +229,22 @@ fn err(file: &Path, key: &str, reason: String) -> StudyError {
         key: key.to_string(),
         reason,
     }
+}
+
+fn check_panels(file: &Path, key: &str, a: &Axis, n: usize) -> Result<(), StudyError> {
+    for (what, list) in [("panels", &a.panels), ("labels", &a.labels)] {
+        if !list.is_empty() && list.len() != n {
+            return Err(err(
+                file,
+                &format!("{key}.{what}"),
+                format!(
+                    "gives {} names for {n} values; give one per value",
+                    list.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn axis_values(file: &Path, k: usize, a: &Axis) -> Result<Vec<toml::Value>, StudyError> {
@@ -205,6 +274,7 @@ fn axis_values(file: &Path, k: usize, a: &Axis) -> Result<Vec<toml::Value>, Stud
                 ));
             }
         }
+        check_panels(file, &key, a, v.len())?;
         return Ok(v);
     }
     let given = [
@@ -230,7 +300,15 @@ fn axis_values(file: &Path, k: usize, a: &Axis) -> Result<Vec<toml::Value>, Stud
                 "must not be empty".into(),
             ));
         }
+        check_panels(file, &key, a, v.len())?;
         return Ok(v.clone());
+    }
+    if !a.panels.is_empty() || !a.labels.is_empty() {
+        return Err(err(
+            file,
+            &format!("{key}.panels"),
+            "`panels` and `labels` need `values` (one name per value)".into(),
+        ));
     }
     if let Some((first, last, n)) = a.linspace {
         if n == 0 || !first.is_finite() || !last.is_finite() {
@@ -329,6 +407,46 @@ impl Plan {
         if seeds == 0 {
             return Err(err(path, "study.seeds", "must be at least 1".into()));
         }
+        let target = match &sf.study.target {
+            None => None,
+            Some(t) => {
+                for (key, v) in [
+                    ("vx_sem_m_s", t.vx_sem_m_s),
+                    ("rho_sem_per_d2", t.rho_sem_per_d2),
+                    ("budget_s", t.budget_s),
+                ] {
+                    if let Some(v) = v {
+                        if !(v.is_finite() && v > 0.0) {
+                            return Err(err(
+                                path,
+                                &format!("study.target.{key}"),
+                                format!("must be a positive number, not {v}"),
+                            ));
+                        }
+                    }
+                }
+                if t.vx_sem_m_s.is_none() && t.rho_sem_per_d2.is_none() {
+                    return Err(err(
+                        path,
+                        "study.target",
+                        "give vx_sem_m_s or rho_sem_per_d2 (or drop the table for a fixed ensemble)".into(),
+                    ));
+                }
+                let max = t.max_seeds.unwrap_or(8 * seeds);
+                if max < seeds.max(2) {
+                    return Err(err(
+                        path,
+                        "study.target.max_seeds",
+                        format!("must be at least the starting seeds ({seeds}) and 2"),
+                    ));
+                }
+                Some(Target {
+                    max_seeds: Some(max),
+                    ..t.clone()
+                })
+            }
+        };
+        let per_point = target.as_ref().and_then(|t| t.max_seeds).unwrap_or(seeds);
         if sf.study.publish_every_cycles == 0 {
             return Err(err(
                 path,
@@ -358,8 +476,14 @@ impl Plan {
                 rem /= values[k].len();
             }
             let mut overrides = base.clone();
+            let mut panel: Vec<&str> = Vec::new();
+            let mut labels = Vec::new();
             for (k, a) in sf.axis.iter().enumerate() {
                 let v = &values[k][idx[k]];
+                labels.push(a.labels.get(idx[k]).cloned());
+                if let Some(p) = a.panels.get(idx[k]) {
+                    panel.push(p);
+                }
                 if a.keys.is_empty() {
                     coords.push((a.key.clone(), value_text(v)));
                     overrides.push(format!("{}={}", a.key, value_text(v)));
@@ -379,6 +503,8 @@ impl Plan {
                 coords,
                 numeric,
                 overrides,
+                panel: (!panel.is_empty()).then(|| panel.join("-")),
+                labels,
             });
         }
         let mut bins = 0;
@@ -399,8 +525,8 @@ impl Plan {
         let runs = points
             .iter()
             .flat_map(|p| {
-                (0..seeds).map(move |k| RunSpec {
-                    id: p.index * seeds + k,
+                (0..per_point).map(move |k| RunSpec {
+                    id: p.index * per_point + k,
                     point: p.index,
                     seed: sf.study.seed_base + k as u64,
                 })
@@ -428,6 +554,7 @@ impl Plan {
             points,
             runs,
             bins,
+            target,
         })
     }
 
@@ -448,6 +575,8 @@ impl Plan {
                 coords: vec![],
                 numeric: vec![],
                 overrides: vec![],
+                panel: None,
+                labels: vec![],
             }],
             runs: (0..runs)
                 .map(|id| RunSpec {
@@ -457,6 +586,7 @@ impl Plan {
                 })
                 .collect(),
             bins,
+            target: None,
         }
     }
 
