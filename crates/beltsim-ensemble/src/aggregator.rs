@@ -80,6 +80,8 @@ pub struct Live {
     running: HashSet<u32>,
     done: HashSet<u32>,
     failed: HashSet<u32>,
+    /// Runs an adaptive study left out (not needed).
+    skipped: HashSet<u32>,
     stats: Vec<PointStats>,
     counters: Counters,
     /// Last recording time per run, of progress (0) and of block diagnostics (1).
@@ -138,6 +140,7 @@ impl Live {
             running: HashSet::new(),
             done: HashSet::new(),
             failed: HashSet::new(),
+            skipped: HashSet::new(),
             stats: vec![PointStats::default(); plan.points.len()],
             counters: Counters::default(),
             last_logged: vec![[None; 2]; n],
@@ -313,7 +316,7 @@ impl Live {
     }
 
     fn status(&self) -> (f64, String) {
-        let total = self.plan.runs.len().max(1) as f64;
+        let total = (self.plan.runs.len() - self.skipped.len()).max(1) as f64;
         let done = self.done.len() + self.failed.len();
         let partial: f64 = self
             .running
@@ -331,7 +334,7 @@ impl Live {
             (done as f64 + partial) / total,
             format!(
                 "{done}/{} runs{}{}",
-                self.plan.runs.len(),
+                self.plan.runs.len() - self.skipped.len(),
                 if self.failed.is_empty() {
                     String::new()
                 } else {
@@ -424,6 +427,11 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
                         }
                     }
                 }
+                ["skip", run] => {
+                    if let Ok(r) = run.parse::<u32>() {
+                        live.skipped.insert(r);
+                    }
+                }
                 ["done"] | ["eof"] => finished = true,
                 _ => {}
             }
@@ -489,9 +497,18 @@ pub fn write_results(
     let (stats, runs, missing) = results::collect(plan, dir)?;
     let bin_width_d = 1.0;
     let rows = results::rows(plan, &stats, bin_width_d);
+    // An adaptive study's runs that were not needed are not missing.
+    let adaptive: Option<crate::coordinator::AdaptiveReport> =
+        std::fs::read(crate::coordinator::adaptive_path(dir))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok());
+    let skipped = adaptive
+        .as_ref()
+        .map(|a| a.skipped_runs.clone())
+        .unwrap_or_default();
     let missing: Vec<u32> = missing
         .into_iter()
-        .filter(|m| !failed.contains(m))
+        .filter(|m| !failed.contains(m) && !skipped.contains(m))
         .collect();
     let out = Results {
         study: plan.name.clone(),
@@ -513,8 +530,12 @@ pub fn write_results(
 fn short_label(p: &crate::study::Point, skip: usize) -> String {
     p.coords
         .iter()
+        .enumerate()
         .skip(skip)
-        .map(|(k, v)| {
+        .map(|(i, (k, v))| {
+            if let Some(Some(label)) = p.labels.get(i) {
+                return label.clone();
+            }
             let key = k
                 .split('+')
                 .map(|part| part.rsplit('.').next().unwrap_or(part))
@@ -538,7 +559,10 @@ fn plots(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
         if s.vx.n == 0 {
             continue;
         }
-        let label = short_label(p, 1);
+        let mut label = short_label(p, 1);
+        if label.is_empty() {
+            label = p.panel.clone().unwrap_or_default();
+        }
         let x = p
             .numeric
             .first()
@@ -582,35 +606,135 @@ fn plots(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
             &curves,
         )?;
     }
-    for (name, unit, get) in [
-        ("rho", "rho [1/<d>^2]", 0usize),
-        ("ux", "u_x [m/s]", 1usize),
-    ] {
-        let curves: Vec<Curve> = plan
-            .points
+    // Profiles: one picture per panel of the figure (all points when the study names none).
+    let mut panels: Vec<Option<String>> = Vec::new();
+    for p in &plan.points {
+        if !panels.contains(&p.panel) {
+            panels.push(p.panel.clone());
+        }
+    }
+    for panel in &panels {
+        let suffix = panel.as_ref().map(|p| format!("_{p}")).unwrap_or_default();
+        for (name, unit, get) in [
+            ("rho", "rho [1/<d>^2]", 0usize),
+            ("ux", "u_x [m/s]", 1usize),
+        ] {
+            let curves: Vec<Curve> = plan
+                .points
+                .iter()
+                .zip(stats)
+                .filter(|(p, s)| s.vx.n > 0 && p.panel == *panel)
+                .take(12)
+                .map(|(p, s)| {
+                    let v = if get == 0 { &s.rho } else { &s.ux };
+                    Curve {
+                        label: short_label(p, 0),
+                        x: (0..v.len()).map(|k| k as f64 + 0.5).collect(),
+                        y: v.iter()
+                            .map(|r| if r.n > 0 { r.mean } else { f64::NAN })
+                            .collect(),
+                        err: v.iter().map(|r| r.sem()).collect(),
+                    }
+                })
+                .collect();
+            if !curves.is_empty() {
+                plot::write_png(
+                    &dir.join(format!("profile_{name}{suffix}.png")),
+                    &format!(
+                        "{}{}: {name}(z) +- standard error",
+                        plan.name,
+                        panel
+                            .as_ref()
+                            .map(|p| format!(" ({p})"))
+                            .unwrap_or_default()
+                    ),
+                    "z above the belt [<d>]",
+                    unit,
+                    &curves,
+                )?;
+            }
+        }
+    }
+    frames(dir, plan)
+}
+
+/// Snapshot and trajectory pictures of each point whose scene records them, from the point's
+/// first run with a record: `snapshot_point_NNN.png`, `trajectory_point_NNN.png`.
+fn frames(dir: &Path, plan: &Plan) -> Result<()> {
+    for p in &plan.points {
+        let Some(rec) = plan
+            .runs
             .iter()
-            .zip(stats)
-            .filter(|(_, s)| s.vx.n > 0)
-            .take(8)
-            .map(|(p, s)| {
-                let v = if get == 0 { &s.rho } else { &s.ux };
-                Curve {
-                    label: short_label(p, 0),
-                    x: (0..v.len()).map(|k| k as f64 + 0.5).collect(),
-                    y: v.iter()
-                        .map(|r| if r.n > 0 { r.mean } else { f64::NAN })
-                        .collect(),
-                    err: v.iter().map(|r| r.sem()).collect(),
-                }
-            })
-            .collect();
-        if !curves.is_empty() {
-            plot::write_png(
-                &dir.join(format!("profile_{name}.png")),
-                &format!("{}: {name}(z) +- standard error", plan.name),
-                "z above the belt [<d>]",
-                unit,
-                &curves,
+            .filter(|r| r.point == p.index)
+            .find_map(|r| RunRecord::load(dir, r).ok().flatten())
+        else {
+            continue;
+        };
+        let d = rec.mean_diameter_m;
+        let l = rec.width_m / d;
+        let label = short_label(p, 0);
+        if let Some(s) = rec.output.snapshots.last() {
+            let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
+            let vmax = (0..s.x_m.len()).map(speed).fold(1e-12, f64::max);
+            let n = s.x_m.len();
+            let frame = plot::Frame {
+                width_d: l,
+                discs: (0..n)
+                    .map(|k| {
+                        [
+                            s.x_m[k] / d,
+                            s.z_m[k] / d,
+                            0.5 * s.diameter_m[k] / d,
+                            speed(k) / vmax,
+                        ]
+                    })
+                    .collect(),
+                arrows: (0..n)
+                    .map(|k| {
+                        [
+                            s.x_m[k] / d,
+                            s.z_m[k] / d,
+                            s.vx_m_s[k] / vmax,
+                            s.vz_m_s[k] / vmax,
+                        ]
+                    })
+                    .collect(),
+                paths: vec![],
+                belt_z_d: Some(s.belt_z_m / d),
+            };
+            plot::write_frame_png(
+                &dir.join(format!("snapshot_point_{:03}.png", p.index)),
+                &format!(
+                    "{} {label}: seed {}, cycle {}, arrows v/{vmax:.3} m/s [<d>]",
+                    plan.name, rec.run.seed, s.cycle
+                ),
+                &frame,
+            )?;
+        }
+        if let Some(t) = &rec.output.trajectory {
+            let discs = t.x_m.first().map_or(0, Vec::len);
+            let frame = plot::Frame {
+                width_d: l,
+                discs: vec![],
+                arrows: vec![],
+                paths: (0..discs)
+                    .map(|k| {
+                        t.x_m
+                            .iter()
+                            .zip(&t.z_m)
+                            .map(|(x, z)| (x[k] / d, z[k] / d))
+                            .collect()
+                    })
+                    .collect(),
+                belt_z_d: t.belt_z_m.first().map(|b| b / d),
+            };
+            plot::write_frame_png(
+                &dir.join(format!("trajectory_point_{:03}.png", p.index)),
+                &format!(
+                    "{} {label}: one cycle, every {} steps, seed {}",
+                    plan.name, t.every_steps, rec.run.seed
+                ),
+                &frame,
             )?;
         }
     }

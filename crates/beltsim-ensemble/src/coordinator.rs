@@ -198,17 +198,34 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
         .map_err(|e| anyhow!("{e}"))?;
 
     let mut queue: VecDeque<(u32, u32)> = VecDeque::new();
+    let mut adaptive = Adaptive::new(&plan);
     for r in &plan.runs {
+        let _ = std::fs::remove_file(failure_path(&dir, r.id));
+        if !adaptive.scheduled(&plan, r.id) {
+            continue;
+        }
         match RunRecord::load(&dir, r) {
             Ok(Some(_)) => {}
-            Ok(None) => queue.push_back((r.id, 0)),
+            Ok(None) => {
+                queue.push_back((r.id, 0));
+                adaptive.outstanding[r.point as usize] += 1;
+            }
             Err(e) => {
                 eprintln!("warning: {e:#}; the run is redone");
                 let _ = std::fs::remove_file(record_path(&dir, r.id));
                 queue.push_back((r.id, 0));
+                adaptive.outstanding[r.point as usize] += 1;
             }
         }
-        let _ = std::fs::remove_file(failure_path(&dir, r.id));
+    }
+    let started = Instant::now();
+    // Points whose scheduled runs are all done already (a resumed adaptive study).
+    for p in 0..plan.points.len() {
+        if adaptive.outstanding[p] == 0 {
+            for run in adaptive.settle_point(&dir, &plan, p, started) {
+                queue.push_back((run, 0));
+            }
+        }
     }
 
     let exe = std::env::current_exe().context("cannot find the beltsim executable")?;
@@ -255,7 +272,6 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
     let mut running: Vec<Running> = Vec::new();
     let mut failed: Vec<u32> = Vec::new();
     let mut interrupted = false;
-    let started = Instant::now();
     let (exit_tx, exits) = std::sync::mpsc::channel::<Exit>();
     while !queue.is_empty() || !running.is_empty() {
         while running.len() < jobs {
@@ -283,6 +299,7 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
         let Running { run, attempt, .. } = running.swap_remove(k);
         let spec = &plan.runs[run as usize];
         let has_record = matches!(RunRecord::load(&dir, spec), Ok(Some(_)));
+        let mut ended = true;
         if status.success() && has_record {
             agg.tell(&format!("finished {run}"));
         } else if status.code() == Some(EXIT_ABORTED) {
@@ -301,6 +318,7 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
                     );
                 }
                 queue.push_front((run, attempt + 1));
+                ended = false;
             } else {
                 eprintln!(
                     "run {run} ended with {status} after {} retries; reported failed",
@@ -312,6 +330,15 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
                 );
                 failed.push(run);
                 agg.tell(&format!("failed {run}"));
+            }
+        }
+        if ended {
+            let p = spec.point as usize;
+            adaptive.outstanding[p] = adaptive.outstanding[p].saturating_sub(1);
+            if adaptive.outstanding[p] == 0 {
+                for r in adaptive.settle_point(&dir, &plan, p, started) {
+                    queue.push_back((r, 0));
+                }
             }
         }
     }
@@ -327,6 +354,12 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
             let _ = exits.recv_timeout(Duration::from_secs(5));
         }
         owner.cleanup_dead();
+    }
+    if plan.target.is_some() {
+        let skipped = adaptive.write(&dir, &plan, started, interrupted, args.quiet)?;
+        for r in skipped {
+            agg.tell(&format!("skip {r}"));
+        }
     }
     agg.tell("done");
     agg.stdin = None;
@@ -369,4 +402,222 @@ fn old_alive(pid: u32) -> bool {
     std::fs::read(format!("/proc/{pid}/cmdline"))
         .map(|c| String::from_utf8_lossy(&c).contains("beltsim"))
         .unwrap_or(false)
+}
+
+/// What an adaptive study decided for each point, in `adaptive.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AdaptivePoint {
+    /// Point.
+    pub point: u32,
+    /// Seeds scheduled in the end.
+    pub seeds: u32,
+    /// Runs with a record.
+    pub runs_done: u32,
+    /// V_x mean and its standard error across seeds (m/s).
+    pub vx_m_s: f64,
+    /// Standard error of V_x (m/s).
+    pub vx_sem_m_s: f64,
+    /// Largest standard error of rho over the bins (1/`<d>`^2).
+    pub rho_sem_max_per_d2: f64,
+    /// Whether every target is met.
+    pub met: bool,
+    /// Why the point stopped: "target met", "max_seeds", "budget", "interrupted".
+    pub reason: String,
+}
+
+/// `adaptive.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AdaptiveReport {
+    /// The targets.
+    pub target: crate::study::Target,
+    /// Per point.
+    pub points: Vec<AdaptivePoint>,
+    /// Runs scheduled and done, and the runs left out (not needed).
+    pub runs_done: u32,
+    /// Runs of the plan not run (their points met the target or stopped).
+    pub skipped_runs: Vec<u32>,
+    /// Core-seconds the runs took (sum of their wall times) and the study's wall time (s).
+    pub core_s: f64,
+    /// Wall time of this invocation (s).
+    pub wall_s: f64,
+}
+
+/// Path of the adaptive report.
+pub fn adaptive_path(dir: &Path) -> PathBuf {
+    dir.join("adaptive.json")
+}
+
+/// Per-point state of an adaptive study (inert for a fixed one: every run is scheduled).
+struct Adaptive {
+    per_point: u32,
+    goal: Vec<u32>,
+    outstanding: Vec<u32>,
+    reason: Vec<Option<String>>,
+}
+
+impl Adaptive {
+    fn new(plan: &Plan) -> Self {
+        let per_point = plan.runs_per_point();
+        let start = if plan.target.is_some() {
+            plan.seeds
+        } else {
+            per_point
+        };
+        Self {
+            per_point,
+            goal: vec![start; plan.points.len()],
+            outstanding: vec![0; plan.points.len()],
+            reason: vec![None; plan.points.len()],
+        }
+    }
+
+    fn scheduled(&self, plan: &Plan, run: u32) -> bool {
+        let r = &plan.runs[run as usize];
+        run % self.per_point < self.goal[r.point as usize]
+    }
+
+    fn stats(&self, dir: &Path, plan: &Plan, p: usize) -> (crate::stats::PointStats, f64) {
+        let mut s = crate::stats::PointStats::default();
+        let mut core = 0.0;
+        for r in plan.runs.iter().filter(|r| r.point as usize == p) {
+            if let Ok(Some(rec)) = RunRecord::load(dir, r) {
+                core += rec.wall_time_s;
+                s.add(&rec);
+            }
+        }
+        (s, core)
+    }
+
+    fn rho_sem_max(s: &crate::stats::PointStats) -> f64 {
+        s.rho
+            .iter()
+            .filter(|r| r.n >= 2)
+            .map(|r| r.sem())
+            .fold(f64::NAN, f64::max)
+    }
+
+    fn met(plan: &Plan, s: &crate::stats::PointStats) -> bool {
+        let Some(t) = &plan.target else {
+            return true;
+        };
+        let vx_ok = t.vx_sem_m_s.is_none_or(|v| s.vx.n >= 2 && s.vx_sem() <= v);
+        let rho_ok = t
+            .rho_sem_per_d2
+            .is_none_or(|v| s.vx.n >= 2 && Self::rho_sem_max(s) <= v);
+        vx_ok && rho_ok
+    }
+
+    /// All scheduled runs of point `p` have ended: decide whether it needs more seeds, and
+    /// return the runs to start (those without a record).
+    fn settle_point(&mut self, dir: &Path, plan: &Plan, p: usize, started: Instant) -> Vec<u32> {
+        let Some(t) = &plan.target else {
+            return Vec::new();
+        };
+        loop {
+            let (s, _) = self.stats(dir, plan, p);
+            if Self::met(plan, &s) {
+                self.reason[p] = Some("target met".into());
+                return Vec::new();
+            }
+            if self.goal[p] >= self.per_point {
+                self.reason[p] = Some("max_seeds".into());
+                return Vec::new();
+            }
+            if t.budget_s
+                .is_some_and(|b| started.elapsed().as_secs_f64() >= b)
+            {
+                self.reason[p] = Some("budget".into());
+                return Vec::new();
+            }
+            let from = self.goal[p];
+            self.goal[p] = (2 * from).min(self.per_point);
+            let new: Vec<u32> = plan
+                .runs
+                .iter()
+                .filter(|r| r.point as usize == p)
+                .filter(|r| (from..self.goal[p]).contains(&(r.id % self.per_point)))
+                .filter(|r| !matches!(RunRecord::load(dir, r), Ok(Some(_))))
+                .map(|r| r.id)
+                .collect();
+            if !new.is_empty() {
+                self.outstanding[p] += new.len() as u32;
+                self.reason[p] = None;
+                return new;
+            }
+        }
+    }
+
+    /// Write `adaptive.json` and print a summary; returns the runs left out.
+    fn write(
+        &self,
+        dir: &Path,
+        plan: &Plan,
+        started: Instant,
+        interrupted: bool,
+        quiet: bool,
+    ) -> Result<Vec<u32>> {
+        let Some(target) = &plan.target else {
+            return Ok(Vec::new());
+        };
+        let mut points = Vec::new();
+        let mut core_s = 0.0;
+        let mut runs_done = 0;
+        for p in 0..plan.points.len() {
+            let (s, core) = self.stats(dir, plan, p);
+            core_s += core;
+            runs_done += s.vx.n as u32;
+            points.push(AdaptivePoint {
+                point: p as u32,
+                seeds: self.goal[p],
+                runs_done: s.vx.n as u32,
+                vx_m_s: s.vx.mean,
+                vx_sem_m_s: s.vx_sem(),
+                rho_sem_max_per_d2: Self::rho_sem_max(&s),
+                met: Self::met(plan, &s),
+                reason: self.reason[p].clone().unwrap_or_else(|| {
+                    if interrupted {
+                        "interrupted".into()
+                    } else {
+                        "unfinished".into()
+                    }
+                }),
+            });
+        }
+        let skipped: Vec<u32> = plan
+            .runs
+            .iter()
+            .filter(|r| !self.scheduled(plan, r.id))
+            .map(|r| r.id)
+            .collect();
+        let report = AdaptiveReport {
+            target: target.clone(),
+            points,
+            runs_done,
+            skipped_runs: skipped.clone(),
+            core_s,
+            wall_s: started.elapsed().as_secs_f64(),
+        };
+        write_atomic(&adaptive_path(dir), &serde_json::to_vec_pretty(&report)?)?;
+        if !quiet {
+            let met = report.points.iter().filter(|p| p.met).count();
+            eprintln!(
+                "adaptive: {met}/{} points met the target; {} runs ({:.0} core-s), {} runs not needed",
+                report.points.len(),
+                report.runs_done,
+                report.core_s,
+                skipped.len()
+            );
+            for p in report.points.iter().filter(|p| !p.met) {
+                eprintln!(
+                    "  point {} ({}): sem V_x {:.2e} m/s with {} seeds: {}",
+                    p.point,
+                    crate::study::describe(&plan.points[p.point as usize]),
+                    p.vx_sem_m_s,
+                    p.runs_done,
+                    p.reason
+                );
+            }
+        }
+        Ok(skipped)
+    }
 }

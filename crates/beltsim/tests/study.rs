@@ -500,3 +500,113 @@ fn bad_study_is_refused_with_file_key_and_reason() {
     );
     assert!(e.contains("point 0"), "{e}");
 }
+
+fn adaptive_study(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let p = study(dir, name, &[10.0, 40.0], 2, 4);
+    let mut text = std::fs::read_to_string(&p).expect("read");
+    let at = text.find("\n[[axis]]").expect("axis");
+    text.insert_str(
+        at,
+        &format!("\n[study.target]\nvx_sem_m_s = 1e-4\nmax_seeds = 8\n{extra}\n"),
+    );
+    std::fs::write(&p, text).expect("write");
+    p
+}
+
+fn records_of(plan: &Plan, out: &Path, point: u32) -> Vec<RunRecord> {
+    plan.runs
+        .iter()
+        .filter(|r| r.point == point)
+        .filter_map(|r| RunRecord::load(out, r).expect("record"))
+        .collect()
+}
+
+/// `[study.target]`: seeds double point by point until V_x's standard error is at most the
+/// target or `max_seeds` is reached; no point gets more seeds than it needed, the results count
+/// exactly the seeds run, nothing is reported missing, and a resume adds nothing.
+#[test]
+fn adaptive_study_adds_seeds_until_the_target_is_met() {
+    let dir = tmp("adaptive");
+    let s = adaptive_study(&dir, "adaptive", "");
+    let out = dir.join("out");
+    run_study(&s, &out, 2);
+    let plan = beltsim_ensemble::load_plan(&out).expect("plan");
+    assert_eq!(plan.runs.len(), 16, "8 possible seeds x 2 points");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("adaptive.json")).expect("adaptive.json"),
+    )
+    .expect("json");
+    let target = 1e-4;
+    let res = results_json(&out);
+    assert_eq!(res["missing_runs"].as_array().expect("missing").len(), 0);
+    let mut grown = 0;
+    for p in report["points"].as_array().expect("points") {
+        let point = p["point"].as_u64().expect("point") as u32;
+        let seeds = p["seeds"].as_u64().expect("seeds") as usize;
+        let reason = p["reason"].as_str().expect("reason");
+        let recs = records_of(&plan, &out, point);
+        assert_eq!(
+            recs.len(),
+            seeds,
+            "point {point}: records = seeds scheduled"
+        );
+        let mut all = PointStats::default();
+        recs.iter().for_each(|r| all.add(r));
+        let sem = all.vx_sem();
+        assert!((p["vx_sem_m_s"].as_f64().expect("sem") - sem).abs() <= 1e-15);
+        match reason {
+            "target met" => assert!(sem <= target, "point {point}: {sem}"),
+            "max_seeds" => assert!(seeds == 8 && sem > target, "point {point}: {sem}"),
+            other => panic!("point {point}: unexpected reason {other}"),
+        }
+        if seeds > 2 {
+            grown += 1;
+            // It needed them: with half the seeds the target was not met.
+            let mut half = PointStats::default();
+            recs.iter()
+                .filter(|r| r.run.seed < plan.runs[0].seed + seeds as u64 / 2)
+                .for_each(|r| half.add(r));
+            assert!(half.vx_sem() > target, "point {point} grew without need");
+        }
+        let row = res["rows"]
+            .as_array()
+            .expect("rows")
+            .iter()
+            .find(|r| r["point"] == point && r["observable"] == "vx")
+            .expect("vx row");
+        assert_eq!(row["n"].as_u64(), Some(seeds as u64));
+    }
+    assert!(
+        grown >= 1,
+        "no point needed more seeds: the test's target is too loose"
+    );
+    // A resume of the finished study runs nothing more.
+    let before = std::fs::read_dir(out.join("runs")).expect("runs").count();
+    let o = beltsim()
+        .args(["run", "--resume"])
+        .arg(&out)
+        .args(["--jobs", "2", "--quiet"])
+        .output()
+        .expect("resume");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_dir(out.join("runs")).expect("runs").count(),
+        before
+    );
+
+    // With a spent budget, no seeds are added and the report says why.
+    let s2 = adaptive_study(&dir, "adaptive-budget", "budget_s = 1e-6");
+    let out2 = dir.join("out-budget");
+    run_study(&s2, &out2, 2);
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out2.join("adaptive.json")).expect("adaptive.json"),
+    )
+    .expect("json");
+    for p in report["points"].as_array().expect("points") {
+        assert_eq!(p["seeds"].as_u64(), Some(2));
+        if !p["met"].as_bool().expect("met") {
+            assert_eq!(p["reason"].as_str(), Some("budget"));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
