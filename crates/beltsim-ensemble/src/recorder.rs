@@ -143,6 +143,25 @@ impl Recorder {
             .map_err(rr)
     }
 
+    /// One value `y` of a series at `x` on timeline `timeline` (a duration in seconds when the
+    /// name ends in `time`, else a sequence of `x` rounded): for tables such as error against
+    /// run time.
+    pub fn point_series(&self, entity: &str, timeline: &'static str, x: f64, y: f64) -> Result<()> {
+        if !(x.is_finite() && y.is_finite()) {
+            return Ok(());
+        }
+        if timeline.ends_with("time") {
+            self.rec.set_duration_secs(timeline, x);
+        } else {
+            self.rec.set_time_sequence(timeline, x.round() as i64);
+        }
+        self.rec
+            .log(entity.to_string(), &Scalars::single(y))
+            .map_err(rr)?;
+        self.rec.disable_timeline(timeline);
+        Ok(())
+    }
+
     /// Study counters.
     pub fn counters(&self, items: &[(&str, f64)]) -> Result<()> {
         self.clock();

@@ -366,6 +366,29 @@ impl Simulation {
         (self.xs.r[1][s] / self.dt, self.zs.r[1][s] / self.dt)
     }
 
+    /// Diameter of original disc `disc` (m).
+    pub fn diameter(&self, disc: usize) -> f64 {
+        self.diameter[self.slot(disc)]
+    }
+
+    /// The discs' current state in their original order: a restart point for
+    /// [`Simulation::from_discs`] (lab frame, x wrapped into `[0, L)`).
+    pub fn discs(&self) -> Vec<DiscInit> {
+        (0..self.n())
+            .map(|k| {
+                let (x, z) = self.position(k);
+                let (vx, vz) = self.velocity(k);
+                DiscInit {
+                    diameter_m: self.diameter(k),
+                    x_m: x.rem_euclid(self.model.width_m),
+                    z_m: z,
+                    vx_m_s: vx,
+                    vz_m_s: vz,
+                }
+            })
+            .collect()
+    }
+
     /// Mass of original disc `disc` (in `<m>`).
     pub fn mass(&self, disc: usize) -> f64 {
         self.mass[self.slot(disc)]

@@ -3,7 +3,7 @@
 mod bench;
 mod bench_telemetry;
 mod check;
-
+mod convergence;
 mod run_one;
 mod study_cmd;
 mod summary;
@@ -99,6 +99,36 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Error against run time: statistical error of V_x and the profiles against the window and
+    /// the seeds, and the integration error of Gear 5, Gear 6 and Verlet against dt and wall time.
+    Convergence {
+        /// Scene or study file (a study gives its scene and its first point).
+        path: PathBuf,
+        /// Override a scene key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output folder (default: out/convergence-<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Seeds of the statistical part.
+        #[arg(long, default_value_t = 8)]
+        seeds: u32,
+        /// Averaging window of the statistical part in belt cycles (default: 4x the scene's).
+        #[arg(long)]
+        cycles: Option<u64>,
+        /// Target standard error of V_x for the projection (m/s; default 1% of |V_x|).
+        #[arg(long)]
+        target_sem: Option<f64>,
+        /// A short version (seconds), for smoke tests.
+        #[arg(long)]
+        quick: bool,
+        /// Threads (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Measure the kernel's speed in particle-steps per second (single thread).
     Bench {
         /// Print a JSON array instead of a table.
@@ -182,6 +212,29 @@ fn main() -> ExitCode {
             prefix,
             tag,
             connect,
+            quiet,
+        }),
+        Command::Convergence {
+            path,
+            set,
+            out,
+            seeds,
+            cycles,
+            target_sem,
+            quick,
+            jobs,
+            quiet,
+        } => convergence::run(&convergence::Args {
+            path,
+            set,
+            out,
+            seeds,
+            cycles,
+            target_sem,
+            quick,
+            jobs: jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            }),
             quiet,
         }),
         Command::Bench {

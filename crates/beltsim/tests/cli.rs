@@ -164,3 +164,65 @@ fn bench_json_has_the_fields() {
     assert_eq!(a[0]["integrator"], "gear6");
     assert!(a[0]["particle_steps_per_s"].as_f64().expect("rate") > 0.0);
 }
+
+/// `beltsim convergence --quick`: the tables and plots are written, and the integration errors
+/// fall as dt does: on the isolated collision by at least 4x from 8 to 32 steps per contact
+/// for Gear 5 and Gear 6 (higher order) and 2x for Verlet; on the belt scene the rms position
+/// error after a quarter cycle halves at least 1.5x with half the paper's dt.
+#[test]
+fn convergence_writes_tables_and_errors_fall_with_dt() {
+    let out = std::env::temp_dir().join(format!("beltsim-conv-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(env!("CARGO_BIN_EXE_beltsim"))
+        .arg("convergence")
+        .arg(root().join("configs/paper/scenes/default.toml"))
+        .args(["--quick", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .expect("convergence");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "statistical.csv",
+        "seeds.csv",
+        "work_precision_collision.csv",
+        "work_precision_belt.csv",
+        "statistical_error.png",
+        "work_precision_collision.png",
+        "work_precision_belt.png",
+        "convergence.rrd",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("convergence.json")).expect("json"))
+            .expect("parse");
+    let stat = r["statistical"].as_array().expect("statistical");
+    assert_eq!(stat.len(), 4, "windows 1, 2, 4, 8 cycles");
+    assert!(r["summary"]["correlation_time_s"].as_f64().expect("tau") > 0.0);
+    let err = |case: &str, scheme: &str, steps: f64| -> f64 {
+        let rows = if case == "collision" {
+            &r["collision"]
+        } else {
+            &r["belt"]
+        };
+        rows.as_array()
+            .expect("rows")
+            .iter()
+            .find(|x| x["case"] == case && x["scheme"] == scheme && x["steps_per_unit"] == steps)
+            .and_then(|x| x["error"].as_f64())
+            .unwrap_or_else(|| panic!("{case} {scheme} {steps}"))
+    };
+    for (scheme, factor) in [("gear5", 4.0), ("gear6", 4.0), ("verlet", 2.0)] {
+        let (coarse, fine) = (
+            err("collision", scheme, 8.0),
+            err("collision", scheme, 32.0),
+        );
+        assert!(coarse > factor * fine, "{scheme}: {coarse} vs {fine}");
+        let (coarse, fine) = (
+            err("belt-trajectory", scheme, 2000.0),
+            err("belt-trajectory", scheme, 4000.0),
+        );
+        assert!(coarse > 1.5 * fine, "{scheme} belt: {coarse} vs {fine}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
