@@ -47,7 +47,8 @@ pub struct Args {
     pub seeds: u32,
     /// Averaging window of the statistical part, in belt cycles (default 4x the scene's).
     pub cycles: Option<u64>,
-    /// Target standard error of V_x for the projection (m/s); default 1% of |V_x|.
+    /// Target standard error of V_x for the projection (m/s); default half the error that the
+    /// full window reaches with all seeds.
     pub target_sem: Option<f64>,
     /// Short everything (for tests): fewer seeds, cycles and rungs.
     pub quick: bool,
@@ -608,7 +609,8 @@ pub fn run(args: &Args) -> Result<()> {
         .map(|r| (r.window_cycles as f64, r.sem_across_m_s))
         .collect();
     let (fa, fb) = power_fit(&fit_pts).unwrap_or((f64::NAN, f64::NAN));
-    let target = args.target_sem.unwrap_or(0.01 * full.vx_m_s.abs());
+    // Default target: half the error the full window reached (what would it take to halve it?).
+    let target = args.target_sem.unwrap_or(0.5 * full.sem_across_m_s);
     let tau: Vec<(f64, bool)> = runs
         .iter()
         .filter_map(|r| {

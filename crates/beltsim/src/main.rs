@@ -116,7 +116,7 @@ enum Command {
         /// Averaging window of the statistical part in belt cycles (default: 4x the scene's).
         #[arg(long)]
         cycles: Option<u64>,
-        /// Target standard error of V_x for the projection (m/s; default 1% of |V_x|).
+        /// Target standard error of V_x for the projection (m/s; default: half the error reached).
         #[arg(long)]
         target_sem: Option<f64>,
         /// A short version (seconds), for smoke tests.
