@@ -15,8 +15,9 @@ use anyhow::{Context, Result};
 use beltsim_telemetry::{
     Header, Receiver, KIND_BLOCK, KIND_FAILED, KIND_FINAL, KIND_PROGRESS, WIRE_VERSION,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::partial::{self, Partial, Share};
 use crate::plot::{self, Curve};
 use crate::progress::{Board, Row};
 use crate::recorder::Recorder;
@@ -37,10 +38,14 @@ pub struct AggregatorArgs {
     pub connect: Option<String>,
     /// No terminal progress.
     pub quiet: bool,
+    /// The share of the runs this aggregator covers (a Slurm array task): it records to the
+    /// share's `partials/task-NNNN.rrd` and writes the share's partial aggregate instead of the
+    /// results. `None`: the whole study.
+    pub share: Option<Share>,
 }
 
 /// Message counters, written into `results.json`.
-#[derive(Clone, Debug, Default, Serialize, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
 pub struct Counters {
     /// Messages received and accepted.
     pub accepted: u64,
@@ -351,15 +356,19 @@ impl Live {
 pub fn run(args: &AggregatorArgs) -> Result<()> {
     let plan = crate::load_plan(&args.dir)?;
     let receiver = Receiver::open(&args.prefix).context("aggregator telemetry")?;
-    let rec = Recorder::open(
-        &args.dir.join("study.rrd"),
-        &plan.name,
-        args.connect.as_deref(),
-    )?;
+    let rrd = partial::rrd_path(&args.dir, args.share);
+    if let Some(parent) = rrd.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let rec = Recorder::open(&rrd, &plan.name, args.connect.as_deref())?;
     let n = plan.runs.len();
     let mut live = Live::new(plan, args.tag);
     // Records already on disk (a resumed study) are part of the study from the start.
     for r in live.plan.runs.clone() {
+        if !partial::in_share(args.share, r.id) {
+            continue;
+        }
         if RunRecord::load(&args.dir, &r).ok().flatten().is_some() {
             live.finish_run(r.id, &rec, &args.dir)?;
         }
@@ -457,12 +466,25 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
         v.sort_unstable();
         v
     };
-    write_results(
-        &args.dir,
-        &live.plan,
-        failed,
-        Some(serde_json::to_value(&live.counters)?),
-    )?;
+    match args.share {
+        Some(share) => {
+            Partial::write(
+                &args.dir,
+                &live.plan,
+                share,
+                failed,
+                Some(live.counters.clone()),
+            )?;
+        }
+        None => {
+            write_results(
+                &args.dir,
+                &live.plan,
+                failed,
+                Some(serde_json::to_value(&live.counters)?),
+            )?;
+        }
+    }
     rec.finish()?;
     if !args.quiet {
         eprintln!(
@@ -477,6 +499,31 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Log a finished study to `rec` as the live aggregator logs it (for `beltsim aggregate`, whose
+/// study ran elsewhere): for each run of `runs` (records in `dir`), its end as a finished run is
+/// logged (progress, and the snapshot and trajectory of each point's first seed); then the V_x
+/// curve and every point's profiles from `stats` (the merged statistics), and the counters.
+pub(crate) fn log_finished(
+    rec: &Recorder,
+    plan: &Plan,
+    dir: &Path,
+    runs: &[u32],
+    stats: Vec<PointStats>,
+    counters: &[(&str, f64)],
+) -> Result<()> {
+    let mut live = Live::new(plan.clone(), 0);
+    for &r in runs {
+        live.finish_run(r, rec, dir)?;
+    }
+    live.stats = stats;
+    for p in 0..live.plan.points.len() {
+        if live.stats[p].vx.n > 0 {
+            live.log_point(p, rec)?;
+        }
+    }
+    rec.counters(counters)
 }
 
 /// Compute the results from the records in `dir` and write `results.{json,csv}` and the plots.
@@ -530,7 +577,8 @@ fn short_label(p: &crate::study::Point, skip: usize) -> String {
         .join(" ")
 }
 
-fn plots(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
+/// Write `vx.png`, `profile_rho.png` and `profile_ux.png` of `stats` into `dir`.
+pub(crate) fn plots(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     // V_x against the first axis, one curve per value of the second axis.
     let xlabel = plan.axes.first().cloned().unwrap_or_else(|| "point".into());
     let mut groups: Vec<(String, Curve)> = Vec::new();

@@ -13,6 +13,7 @@ use beltsim_telemetry::{any_alive, remove_leftovers, remove_stale, Capacity, Own
 use serde::{Deserialize, Serialize};
 
 use crate::aggregator;
+use crate::partial::{self, Partial, Share};
 use crate::results::{write_atomic, Results};
 use crate::stats::{record_path, RunRecord};
 use crate::study::Plan;
@@ -41,6 +42,9 @@ pub struct RunArgs {
     pub profile: Option<String>,
     /// No progress output.
     pub quiet: bool,
+    /// Run only this share of the runs (a Slurm array task) and write its partial aggregate
+    /// (`partials/task-NNNN.bin`) instead of `results.*`; `None`: the whole study.
+    pub share: Option<Share>,
 }
 
 /// Telemetry identity of one invocation, kept in the output folder so that a resumed study can
@@ -116,8 +120,9 @@ impl Aggregator {
     }
 }
 
-/// Prepare the output folder and the plan (new study, or resume).
-fn prepare(args: &RunArgs) -> Result<(PathBuf, Plan)> {
+/// Prepare the output folder and the plan (new study, or resume): `plan.json` is written once,
+/// and a folder that holds another study's plan is refused.
+pub fn prepare(args: &RunArgs) -> Result<(PathBuf, Plan)> {
     if let Some(dir) = &args.resume {
         let plan = crate::load_plan(dir)?;
         return Ok((dir.clone(), plan));
@@ -177,7 +182,7 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
     let (dir, plan) = prepare(args)?;
     let jobs = args.jobs.max(1);
     // What a killed earlier invocation left in shared memory.
-    let info_path = dir.join("telemetry.json");
+    let info_path = partial::telemetry_path(&dir, args.share);
     let earlier: Option<TelemetryInfo> = std::fs::read_to_string(&info_path)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
@@ -198,7 +203,11 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
         .map_err(|e| anyhow!("{e}"))?;
 
     let mut queue: VecDeque<(u32, u32)> = VecDeque::new();
-    for r in &plan.runs {
+    for r in plan
+        .runs
+        .iter()
+        .filter(|r| partial::in_share(args.share, r.id))
+    {
         match RunRecord::load(&dir, r) {
             Ok(Some(_)) => {}
             Ok(None) => queue.push_back((r.id, 0)),
@@ -224,6 +233,9 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
     }
     if args.quiet {
         agg_cmd.arg("--quiet");
+    }
+    if let Some(s) = args.share {
+        agg_cmd.args(["--share", &s.to_string()]);
     }
     let mut child = agg_cmd
         .stdin(Stdio::piped())
@@ -344,7 +356,17 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
     failed.sort_unstable();
     // The aggregator wrote the results (it was told of every failed run); only if it did not,
     // they are computed here from the same records.
-    let results = if status.success() {
+    let results = if let Some(share) = args.share {
+        // A share's aggregator wrote its partial aggregate, not the results.
+        let p = match status.success() {
+            true => Partial::load(&partial::partial_path(&dir, share.index))?,
+            false => {
+                eprintln!("warning: the aggregator ended with {status}; computing the partial aggregate from the run records");
+                Partial::write(&dir, &plan, share, failed.clone(), None)?
+            }
+        };
+        p.to_results(&plan, &dir)?
+    } else if status.success() {
         crate::results::read(&dir)?
     } else {
         eprintln!("warning: the aggregator ended with {status}; computing the results from the run records");

@@ -6,12 +6,15 @@
 //! validates the messages, logs the study live to a Rerun recording, and at the end computes the
 //! ensemble statistics from the persisted records into `results.json`, `results.csv` and plots.
 
+pub mod aggregate;
 pub mod aggregator;
 pub mod coordinator;
+pub mod partial;
 pub mod plot;
 pub mod progress;
 pub mod recorder;
 pub mod results;
+pub mod slurm;
 pub mod stats;
 pub mod study;
 pub mod worker;

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::stats::{PointStats, RunRecord};
-use crate::study::Plan;
+use crate::study::{Plan, RunSpec};
 
 /// One row of the results.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,10 +82,20 @@ pub struct Results {
 
 /// Per-point statistics from the records in `dir`, the runs found, and the missing run ids.
 pub fn collect(plan: &Plan, dir: &Path) -> Result<(Vec<PointStats>, Vec<RunRow>, Vec<u32>)> {
+    collect_runs(plan, dir, |_| true)
+}
+
+/// [`collect`] over the runs that `keep` selects (a share of the study), in run order; the
+/// statistics have every point of the plan.
+pub fn collect_runs(
+    plan: &Plan,
+    dir: &Path,
+    keep: impl Fn(&RunSpec) -> bool,
+) -> Result<(Vec<PointStats>, Vec<RunRow>, Vec<u32>)> {
     let mut stats = vec![PointStats::default(); plan.points.len()];
     let mut runs = Vec::new();
     let mut missing = Vec::new();
-    for r in &plan.runs {
+    for r in plan.runs.iter().filter(|r| keep(r)) {
         match RunRecord::load(dir, r)? {
             Some(rec) => {
                 stats[r.point as usize].add(&rec);

@@ -147,17 +147,58 @@ pub struct PointStats {
     pub run_ids: Vec<u32>,
 }
 
+/// What one run adds to its point's statistics: the figures [`PointStats::add`] takes from its
+/// record, kept so that statistics can be rebuilt in run order without the records (the partial
+/// aggregates of a study run in shares carry them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Contribution {
+    /// Run id.
+    pub run: u32,
+    /// Point index.
+    pub point: u32,
+    /// The run's mean V_x (m/s).
+    pub vx: f64,
+    /// Its blocking standard error (m/s; NaN when the series is too short).
+    pub vx_sem_within: f64,
+    /// Samples of its averaging window.
+    pub samples: u64,
+    /// rho per bin (1/`<d>`^2).
+    pub rho: Vec<f64>,
+    /// u_x per bin (m/s); `None` where no disc was seen.
+    pub ux: Vec<Option<f64>>,
+}
+
+impl Contribution {
+    /// The contribution of a record.
+    pub fn of(r: &RunRecord) -> Contribution {
+        Contribution {
+            run: r.run.id,
+            point: r.run.point,
+            vx: r.vx_mean(),
+            vx_sem_within: r.vx_sem_within(),
+            samples: r.samples(),
+            rho: r.rho(),
+            ux: r.ux(),
+        }
+    }
+}
+
 impl PointStats {
     /// Add one run.
     pub fn add(&mut self, r: &RunRecord) {
-        self.vx.push(r.vx_mean());
-        let w = r.vx_sem_within();
+        self.add_contribution(&Contribution::of(r));
+    }
+
+    /// Add one run's contribution (the same arithmetic as [`PointStats::add`] of its record).
+    pub fn add_contribution(&mut self, c: &Contribution) {
+        self.vx.push(c.vx);
+        let w = c.vx_sem_within;
         if w.is_finite() {
             self.vx_within_var_sum += w * w;
         }
-        self.samples += r.samples();
-        let rho = r.rho();
-        let ux = r.ux();
+        self.samples += c.samples;
+        let rho = &c.rho;
+        let ux = &c.ux;
         if self.rho.len() < rho.len() {
             self.rho.resize(rho.len(), Running::default());
             self.ux.resize(rho.len(), Running::default());
@@ -170,7 +211,7 @@ impl PointStats {
                 self.ux[k].push(*v);
             }
         }
-        self.run_ids.push(r.run.id);
+        self.run_ids.push(c.run);
     }
 
     /// Combine with the statistics of other runs of the same point.

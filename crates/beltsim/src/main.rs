@@ -1,17 +1,19 @@
 //! `beltsim`: command-line front end.
 
+mod aggregate_cmd;
 mod bench;
 mod bench_telemetry;
 mod check;
 
 mod run_one;
+mod slurm_cmd;
 mod study_cmd;
 mod summary;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 
 /// Granular discs on a vibrating conveyor belt (Gallas, Herrmann & Sokolowski 1993).
 #[derive(Debug, Parser)]
@@ -70,6 +72,32 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Where the runs go: `local` (this machine) or `slurm` (a job array, see the README).
+        #[arg(long, value_enum, default_value_t = Launcher::Local)]
+        launcher: Launcher,
+        /// Slurm: array tasks to split a new study into (default 4, at most one per run).
+        #[arg(long, value_name = "N")]
+        tasks: Option<u32>,
+        /// Slurm: an extra sbatch argument for the array and the aggregate job, e.g.
+        /// `--sbatch-arg=--partition=debug` (repeatable).
+        #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+        sbatch_arg: Vec<String>,
+        /// Slurm: wait until the aggregate job has ended, then print the results.
+        #[arg(long)]
+        wait: bool,
+        /// Run only the runs with id % COUNT == INDEX and write partials/task-INDEX.bin instead
+        /// of the results (what each Slurm array task runs).
+        #[arg(long, value_name = "INDEX/COUNT", value_parser = parse_share)]
+        share: Option<beltsim_ensemble::partial::Share>,
+    },
+    /// Merge the partial aggregates of a study run in shares (a Slurm job array) into its
+    /// results.json, results.csv, plots and study.rrd.
+    Aggregate {
+        /// The study's output folder.
+        dir: PathBuf,
+        /// No summary table.
+        #[arg(long)]
+        quiet: bool,
     },
     /// One run of a study (started by the coordinator).
     #[command(hide = true)]
@@ -98,6 +126,8 @@ enum Command {
         connect: Option<String>,
         #[arg(long)]
         quiet: bool,
+        #[arg(long, value_parser = parse_share)]
+        share: Option<beltsim_ensemble::partial::Share>,
     },
     /// Measure the kernel's speed in particle-steps per second (single thread).
     Bench {
@@ -117,6 +147,19 @@ enum Command {
         #[arg(long)]
         scaling: bool,
     },
+}
+
+/// Where `beltsim run` runs a study.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Launcher {
+    /// Worker processes on this machine.
+    Local,
+    /// A Slurm job array over a cluster's nodes and a dependent aggregate job.
+    Slurm,
+}
+
+fn parse_share(s: &str) -> Result<beltsim_ensemble::partial::Share, String> {
+    beltsim_ensemble::partial::Share::parse(s)
 }
 
 /// Exit codes: 0 success, 1 I/O or internal error, 2 invalid input (scene, refused time
@@ -140,17 +183,38 @@ fn main() -> ExitCode {
             resume,
             profile,
             quiet,
-        } => study_cmd::run(beltsim_ensemble::coordinator::RunArgs {
-            study,
-            resume,
-            jobs: jobs.unwrap_or_else(|| {
-                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-            }),
-            out,
-            connect,
-            profile,
-            quiet,
-        }),
+            launcher,
+            tasks,
+            sbatch_arg,
+            wait,
+            share,
+        } => {
+            let args = beltsim_ensemble::coordinator::RunArgs {
+                study,
+                resume,
+                jobs: jobs.unwrap_or_else(|| {
+                    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+                }),
+                out,
+                connect,
+                profile,
+                quiet,
+                share,
+            };
+            match launcher {
+                Launcher::Local => study_cmd::run(args),
+                Launcher::Slurm => slurm_cmd::run(
+                    args,
+                    beltsim_ensemble::slurm::SlurmArgs {
+                        tasks,
+                        sbatch_args: sbatch_arg,
+                        wait,
+                        quiet,
+                    },
+                ),
+            }
+        }
+        Command::Aggregate { dir, quiet } => aggregate_cmd::run(&dir, quiet),
         Command::Worker {
             dir,
             run,
@@ -177,12 +241,14 @@ fn main() -> ExitCode {
             tag,
             connect,
             quiet,
+            share,
         } => beltsim_ensemble::aggregator::run(&beltsim_ensemble::aggregator::AggregatorArgs {
             dir,
             prefix,
             tag,
             connect,
             quiet,
+            share,
         }),
         Command::Bench {
             json,

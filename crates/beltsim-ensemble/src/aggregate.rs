@@ -1,0 +1,368 @@
+//! `beltsim aggregate DIR`: merge the partial aggregates of a study run in shares (Slurm array
+//! tasks) into the results a local run of the study writes: `results.{json,csv}`, the plots and
+//! `study.rrd`.
+//!
+//! The partials are checked (this plan's digest, one share count, no task twice, each run in its
+//! task's share and in one partial only). The statistics are rebuilt from the runs'
+//! contributions, all partials together, in run order: the arithmetic of a local study, so the
+//! results equal a local run's bit for bit (merging the tasks' [`PointStats`] with
+//! [`PointStats::merge`] gives the same figures only to rounding, which for a sum of squared
+//! deviations much smaller than the squared mean can reach 1e-8 relative). They are checked
+//! against the run records (each covered run has its record, and the statistics recomputed from
+//! the records are the same bits) and against the merged [`PointStats`] (to
+//! [`MERGE_TOLERANCE`]). Runs without a record are reported per task, with the command that
+//! finishes them.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+
+use crate::aggregator::{self, Counters};
+use crate::partial::{self, add_counters, Partial, Share, PARTIALS_DIR};
+use crate::recorder::Recorder;
+use crate::results::{self, Results};
+use crate::stats::{Contribution, PointStats, RunRecord};
+use crate::study::Plan;
+use beltsim_stats::Running;
+
+/// Largest relative difference allowed between the tasks' statistics merged with
+/// [`PointStats::merge`] and those rebuilt from the runs' contributions in run order (merging
+/// rounds differently from adding one run at a time; sums of squared deviations are compared on
+/// the scale of the squared mean).
+pub const MERGE_TOLERANCE: f64 = 1e-9;
+
+/// A task (share) that did not finish all its runs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Incomplete {
+    /// The share index (Slurm array task id).
+    pub task: u32,
+    /// Whether the task wrote its partial aggregate at all.
+    pub has_partial: bool,
+    /// Its runs without a record that did not fail.
+    pub missing: Vec<u32>,
+}
+
+/// What `beltsim aggregate` found and wrote.
+#[derive(Debug)]
+pub struct Aggregated {
+    /// Output folder.
+    pub dir: PathBuf,
+    /// The results written.
+    pub results: Results,
+    /// Number of shares (tasks) of the study.
+    pub tasks: u32,
+    /// Partial aggregates merged.
+    pub partials: usize,
+    /// Tasks with missing runs, in task order.
+    pub incomplete: Vec<Incomplete>,
+    /// Largest relative difference between the tasks' statistics merged with
+    /// [`PointStats::merge`] and the results (rebuilt in run order, equal to a local study's bit
+    /// for bit): what merging alone would have rounded differently.
+    pub max_rel_diff_merge: f64,
+}
+
+impl Aggregated {
+    /// Whether every run of the study has a record or failed after its retries.
+    pub fn complete(&self) -> bool {
+        self.incomplete.is_empty()
+    }
+}
+
+/// Read every `partials/task-*.bin` of `dir`, in task order, and check them against the plan.
+pub fn load_partials(dir: &Path, plan: &Plan) -> Result<Vec<Partial>> {
+    let pdir = dir.join(PARTIALS_DIR);
+    let entries = match std::fs::read_dir(&pdir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            bail!(
+                "{} does not exist: no task of this study has written its partial aggregate yet",
+                pdir.display()
+            )
+        }
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", pdir.display())),
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "bin")
+                && p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("task-"))
+        })
+        .collect();
+    paths.sort();
+    if paths.is_empty() {
+        bail!(
+            "{} holds no partial aggregate (task-NNNN.bin): no task of this study has finished yet",
+            pdir.display()
+        );
+    }
+    let digest = partial::plan_digest(dir)?;
+    let mut out: Vec<(PathBuf, Partial)> = Vec::new();
+    let mut owner: BTreeMap<u32, PathBuf> = BTreeMap::new();
+    for path in paths {
+        let p = Partial::load(&path)?;
+        let name = path.display();
+        if p.plan_digest != digest || p.stats.len() != plan.points.len() {
+            bail!(
+                "{name}: partial aggregate of another plan (study `{}`, plan digest {:016x}; {} has digest {digest:016x})",
+                p.study,
+                p.plan_digest,
+                dir.join(crate::PLAN_FILE).display()
+            );
+        }
+        if let Some((first, q)) = out.first() {
+            if q.share.count != p.share.count {
+                bail!(
+                    "{name}: share {} of a study split into {} tasks, but {} is share {} (one study, one split)",
+                    p.share,
+                    p.share.count,
+                    first.display(),
+                    q.share
+                );
+            }
+        }
+        if partial::partial_path(dir, p.share.index) != path {
+            bail!(
+                "{name}: holds share {}, expected at {}",
+                p.share,
+                partial::partial_path(dir, p.share.index).display()
+            );
+        }
+        let ids = p
+            .runs
+            .iter()
+            .copied()
+            .chain(p.failed.iter().copied())
+            .chain(p.missing.iter().copied());
+        for id in ids {
+            if id as usize >= plan.runs.len() || !p.share.contains(id) {
+                bail!("{name}: run {id} is not in share {}", p.share);
+            }
+            if let Some(other) = owner.insert(id, path.clone()) {
+                bail!(
+                    "run {id} is in two partial aggregates: {} and {name}",
+                    other.display()
+                );
+            }
+        }
+        out.push((path, p));
+    }
+    Ok(out.into_iter().map(|(_, p)| p).collect())
+}
+
+/// Relative difference of two values (0 when both are equal, NaN included).
+fn rel(a: f64, b: f64) -> f64 {
+    if a == b || (a.is_nan() && b.is_nan()) {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+fn rel_running(a: &Running, b: &Running) -> f64 {
+    if a.n != b.n {
+        return f64::INFINITY;
+    }
+    // m2 is a sum of squares: compare it on the scale of the squared mean, where a spread
+    // that is tiny against the mean is rounding-limited.
+    let scale = (a.n as f64) * a.mean.abs().max(b.mean.abs()).powi(2);
+    let m2 = if a.m2 == b.m2 {
+        0.0
+    } else {
+        (a.m2 - b.m2).abs() / a.m2.abs().max(b.m2.abs()).max(scale * 1e-16).max(1e-300)
+    };
+    rel(a.mean, b.mean).max(m2)
+}
+
+/// Largest relative difference between two sets of point statistics (infinite where their
+/// counts differ).
+pub fn max_rel_diff(a: &[PointStats], b: &[PointStats]) -> f64 {
+    let mut worst = 0.0f64;
+    for (x, y) in a.iter().zip(b) {
+        if x.samples != y.samples
+            || x.run_ids != y.run_ids
+            || x.rho.len() != y.rho.len()
+            || x.ux.len() != y.ux.len()
+        {
+            return f64::INFINITY;
+        }
+        worst = worst
+            .max(rel_running(&x.vx, &y.vx))
+            .max(rel(x.vx_within_var_sum, y.vx_within_var_sum));
+        for (u, v) in x.rho.iter().zip(&y.rho).chain(x.ux.iter().zip(&y.ux)) {
+            worst = worst.max(rel_running(u, v));
+        }
+    }
+    worst
+}
+
+/// Merge the partial aggregates of `dir` and write the study's results, plots and `study.rrd`.
+pub fn aggregate(dir: &Path) -> Result<Aggregated> {
+    let plan = crate::load_plan(dir)?;
+    let partials = load_partials(dir, &plan)?;
+    let count = partials.first().map_or(1, |p| p.share.count).max(1);
+    // Merge in task order.
+    let mut merged = vec![PointStats::default(); plan.points.len()];
+    let mut contributions: Vec<&Contribution> = Vec::new();
+    let mut covered: Vec<u32> = Vec::new();
+    let mut failed: Vec<u32> = Vec::new();
+    let mut telemetry: Option<Counters> = None;
+    for p in &partials {
+        for (s, q) in merged.iter_mut().zip(&p.stats) {
+            *s = s.merge(q);
+        }
+        covered.extend(&p.runs);
+        contributions.extend(&p.contributions);
+        failed.extend(&p.failed);
+        if let Some(c) = &p.telemetry {
+            telemetry = Some(match &telemetry {
+                Some(t) => add_counters(t, c),
+                None => c.clone(),
+            });
+        }
+    }
+    covered.sort_unstable();
+    failed.sort_unstable();
+    // The statistics: every run's contribution in run order, the arithmetic of a local study.
+    contributions.sort_by_key(|c| c.run);
+    if contributions
+        .iter()
+        .map(|c| c.run)
+        .ne(covered.iter().copied())
+    {
+        bail!("the partial aggregates' contributions do not match the runs they cover");
+    }
+    let mut stats = vec![PointStats::default(); plan.points.len()];
+    for c in &contributions {
+        let point = plan.runs[c.run as usize].point;
+        if c.point != point {
+            bail!(
+                "run {}: contribution to point {}, the plan has it at point {point}",
+                c.run,
+                c.point
+            );
+        }
+        stats[point as usize].add_contribution(c);
+    }
+    // Cross-check with the records: every covered run has its record, and the statistics
+    // recomputed from them in run order agree with the merged ones.
+    let set: std::collections::HashSet<u32> = covered.iter().copied().collect();
+    let (from_records, runs, lost) = results::collect_runs(&plan, dir, |r| set.contains(&r.id))?;
+    if !lost.is_empty() {
+        bail!(
+            "runs {lost:?} are covered by a partial aggregate but have no record in {}: records were removed after their task ended; rerun the tasks with `beltsim run --resume {} --launcher slurm`",
+            dir.join("runs").display(),
+            dir.display()
+        );
+    }
+    let bits =
+        |s: &[PointStats]| bincode::serde::encode_to_vec(s, bincode::config::standard()).ok();
+    if bits(&stats) != bits(&from_records) {
+        bail!(
+            "the partial aggregates disagree with the run records in {} (max relative difference {:e}): records changed after their task ended; rerun the tasks with `beltsim run --resume {} --launcher slurm`",
+            dir.join("runs").display(),
+            max_rel_diff(&stats, &from_records),
+            dir.display()
+        );
+    }
+    // The tasks' mergeable statistics, merged, agree with them to rounding.
+    let max_rel = max_rel_diff(&merged, &stats);
+    if max_rel > MERGE_TOLERANCE {
+        bail!(
+            "the merged partial statistics differ from the runs' contributions by {max_rel:e} (relative), more than {MERGE_TOLERANCE:e}: a partial aggregate is inconsistent"
+        );
+    }
+    // Missing runs, by task: those of tasks without a partial, and those a partial lists.
+    let mut incomplete = Vec::new();
+    let mut missing = Vec::new();
+    for index in 0..count {
+        let share = Share { index, count };
+        let (has_partial, m): (bool, Vec<u32>) =
+            match partials.iter().find(|p| p.share.index == index) {
+                Some(p) => (true, p.missing.clone()),
+                None => (
+                    false,
+                    plan.runs
+                        .iter()
+                        .map(|r| r.id)
+                        .filter(|&id| share.contains(id))
+                        .collect(),
+                ),
+            };
+        if !has_partial || !m.is_empty() {
+            missing.extend(&m);
+            incomplete.push(Incomplete {
+                task: index,
+                has_partial,
+                missing: m,
+            });
+        }
+    }
+    missing.sort_unstable();
+    let out = Results {
+        study: plan.name.clone(),
+        axes: plan.axes.clone(),
+        seeds: plan.seeds,
+        rows: results::rows(&plan, &stats, 1.0),
+        runs,
+        failed_runs: failed.clone(),
+        missing_runs: missing,
+        telemetry: telemetry.as_ref().map(serde_json::to_value).transpose()?,
+    };
+    results::write(dir, &plan, &out)?;
+    aggregator::plots(dir, &plan, &stats)?;
+    // The recording: what a local study's aggregator logs by its end, from the records and the
+    // merged statistics (the per-task live recordings stay in partials/).
+    let rec = Recorder::open(&dir.join("study.rrd"), &plan.name, None)?;
+    let done: Vec<u32> = out.runs.iter().map(|r| r.run).collect();
+    for &r in &done {
+        if let Some(record) = RunRecord::load(dir, &plan.runs[r as usize])? {
+            log_blocks(&rec, r, &record)?;
+        }
+    }
+    let c = telemetry.clone().unwrap_or_default();
+    aggregator::log_finished(
+        &rec,
+        &plan,
+        dir,
+        &done,
+        stats,
+        &[
+            ("runs_done", done.len() as f64),
+            ("runs_failed", failed.len() as f64),
+            ("messages_accepted", c.accepted as f64),
+            ("messages_lost", c.lost as f64),
+            (
+                "messages_dropped",
+                (c.foreign + c.malformed + c.stale) as f64,
+            ),
+        ],
+    )?;
+    rec.finish()?;
+    Ok(Aggregated {
+        dir: dir.to_path_buf(),
+        results: out,
+        tasks: count,
+        partials: partials.len(),
+        incomplete,
+        max_rel_diff_merge: max_rel,
+    })
+}
+
+/// A run's block diagnostics, as its worker published them (V_x, kinetic energy and largest
+/// overlap of each block, at the block's end on `sim_time`).
+fn log_blocks(rec: &Recorder, run: u32, r: &RunRecord) -> Result<()> {
+    let period_s = r.output.steps_per_cycle as f64 * r.output.dt_s;
+    for b in &r.output.blocks {
+        rec.block(
+            run,
+            (b.first_cycle + b.cycles) as f64 * period_s,
+            b.vx_mean_m_s(),
+            b.kinetic_sum / b.samples.max(1) as f64,
+            b.max_overlap,
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,255 @@
+//! Shares of a study and their partial aggregates.
+//!
+//! A study can be split into `count` shares (one per Slurm array task): share `index` holds the
+//! runs whose id satisfies `id % count == index`. Each share is run by its own coordinator, with
+//! its own aggregator and telemetry, in the study's (shared) output folder; at its end the share's
+//! aggregator writes `partials/task-NNNN.bin` instead of `results.*`: the mergeable per-point
+//! statistics of the share's runs ([`PointStats`], computed from the run records as a local study
+//! computes them), what each run contributes to them ([`Contribution`]), the run ids covered, its
+//! failed and missing runs, its telemetry counters, and the identity of the plan (a digest of
+//! `plan.json`). `beltsim aggregate` ([`crate::aggregate`]) merges them.
+//!
+//! Files of share `K` in the output folder: `telemetry-task-K.json` (its telemetry identity, for
+//! the clean-up of a killed task), `partials/task-NNNN.rrd` (its live Rerun recording) and
+//! `partials/task-NNNN.bin` (bincode 2, written atomically).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::aggregator::Counters;
+use crate::results::{self, write_atomic, Results};
+use crate::stats::{Contribution, PointStats, RunRecord};
+use crate::study::Plan;
+
+/// Format version of the partial aggregates.
+pub const PARTIAL_VERSION: u32 = 1;
+
+/// Folder of the partial aggregates and the per-task recordings, in a study's output folder.
+pub const PARTIALS_DIR: &str = "partials";
+
+/// One share of a study's runs: those with `id % count == index`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Share {
+    /// Index of the share, `0 <= index < count` (the Slurm array task id).
+    pub index: u32,
+    /// Number of shares the study is split into.
+    pub count: u32,
+}
+
+impl Share {
+    /// Parse `INDEX/COUNT` (e.g. `1/4`).
+    pub fn parse(text: &str) -> Result<Share, String> {
+        let bad = || format!("--share: expected INDEX/COUNT with INDEX < COUNT, got `{text}`");
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let index: u32 = i.trim().parse().map_err(|_| bad())?;
+        let count: u32 = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Share { index, count })
+    }
+
+    /// Whether run `id` belongs to this share.
+    pub fn contains(&self, id: u32) -> bool {
+        id % self.count == self.index
+    }
+}
+
+impl std::fmt::Display for Share {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Whether run `id` is part of what an invocation with `share` runs (all runs without a share).
+pub fn in_share(share: Option<Share>, id: u32) -> bool {
+    share.is_none_or(|s| s.contains(id))
+}
+
+/// Path of share `index`'s partial aggregate in `dir`.
+pub fn partial_path(dir: &Path, index: u32) -> PathBuf {
+    dir.join(PARTIALS_DIR).join(format!("task-{index:04}.bin"))
+}
+
+/// Path of the Rerun recording of an invocation: `study.rrd`, or the share's own.
+pub fn rrd_path(dir: &Path, share: Option<Share>) -> PathBuf {
+    match share {
+        None => dir.join("study.rrd"),
+        Some(s) => dir
+            .join(PARTIALS_DIR)
+            .join(format!("task-{:04}.rrd", s.index)),
+    }
+}
+
+/// Path of the telemetry identity of an invocation: `telemetry.json`, or the share's own.
+pub fn telemetry_path(dir: &Path, share: Option<Share>) -> PathBuf {
+    match share {
+        None => dir.join("telemetry.json"),
+        Some(s) => dir.join(format!("telemetry-task-{}.json", s.index)),
+    }
+}
+
+/// Identity of the plan in `dir`: the 64-bit FNV-1a digest of the bytes of its `plan.json`
+/// (written once when the study is prepared, never rewritten).
+pub fn plan_digest(dir: &Path) -> Result<u64> {
+    let p = dir.join(crate::PLAN_FILE);
+    let bytes = std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
+    Ok(bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    }))
+}
+
+/// The partial aggregate of one share.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Partial {
+    /// [`PARTIAL_VERSION`].
+    pub version: u32,
+    /// Study name.
+    pub study: String,
+    /// [`plan_digest`] of the plan it was computed for.
+    pub plan_digest: u64,
+    /// The share.
+    pub share: Share,
+    /// Statistics per point (every point of the plan; empty where the share has no run).
+    pub stats: Vec<PointStats>,
+    /// The share's runs with a record (those the statistics cover), in run order.
+    pub runs: Vec<u32>,
+    /// What each of these runs adds to its point's statistics, in run order: replayed in run
+    /// order over all partials, they give the statistics a local study computes, bit for bit.
+    pub contributions: Vec<Contribution>,
+    /// The share's runs that failed after their retries.
+    pub failed: Vec<u32>,
+    /// The share's runs without a record that did not fail (the task was interrupted).
+    pub missing: Vec<u32>,
+    /// Telemetry counters of the share's aggregator, if it ran.
+    pub telemetry: Option<Counters>,
+}
+
+fn config() -> bincode::config::Configuration {
+    bincode::config::standard()
+}
+
+impl Partial {
+    /// Compute share `share`'s partial aggregate from the run records in `dir` and write it
+    /// atomically to [`partial_path`].
+    pub fn write(
+        dir: &Path,
+        plan: &Plan,
+        share: Share,
+        mut failed: Vec<u32>,
+        telemetry: Option<Counters>,
+    ) -> Result<Partial> {
+        let mut stats = vec![PointStats::default(); plan.points.len()];
+        let mut contributions = Vec::new();
+        let mut missing = Vec::new();
+        for r in plan.runs.iter().filter(|r| share.contains(r.id)) {
+            match RunRecord::load(dir, r)? {
+                Some(rec) => {
+                    let c = Contribution::of(&rec);
+                    stats[r.point as usize].add_contribution(&c);
+                    contributions.push(c);
+                }
+                None => missing.push(r.id),
+            }
+        }
+        failed.retain(|&r| share.contains(r));
+        failed.sort_unstable();
+        let missing = missing
+            .into_iter()
+            .filter(|m| !failed.contains(m))
+            .collect();
+        let p = Partial {
+            version: PARTIAL_VERSION,
+            study: plan.name.clone(),
+            plan_digest: plan_digest(dir)?,
+            share,
+            stats,
+            runs: contributions.iter().map(|c| c.run).collect(),
+            contributions,
+            failed,
+            missing,
+            telemetry,
+        };
+        let path = partial_path(dir, share.index);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
+        }
+        let bytes =
+            bincode::serde::encode_to_vec(&p, config()).context("encode partial aggregate")?;
+        write_atomic(&path, &bytes)?;
+        Ok(p)
+    }
+
+    /// Read a partial aggregate (any plan; [`crate::aggregate`] checks that it is this one's).
+    pub fn load(path: &Path) -> Result<Partial> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let (p, _): (Partial, usize) = bincode::serde::decode_from_slice(&bytes, config())
+            .with_context(|| format!("{}: not a partial aggregate", path.display()))?;
+        if p.version != PARTIAL_VERSION {
+            bail!(
+                "{}: partial aggregate of format version {}, this beltsim reads version {}",
+                path.display(),
+                p.version,
+                PARTIAL_VERSION
+            );
+        }
+        Ok(p)
+    }
+
+    /// The share's own results (its rows only), as a local study reports them; the per-run rows
+    /// are read from the records in `dir`.
+    pub fn to_results(&self, plan: &Plan, dir: &Path) -> Result<Results> {
+        let (_, runs, _) = results::collect_runs(plan, dir, |r| self.runs.contains(&r.id))?;
+        Ok(Results {
+            study: plan.name.clone(),
+            axes: plan.axes.clone(),
+            seeds: plan.seeds,
+            rows: results::rows(plan, &self.stats, 1.0),
+            runs,
+            failed_runs: self.failed.clone(),
+            missing_runs: self.missing.clone(),
+            telemetry: self
+                .telemetry
+                .as_ref()
+                .map(serde_json::to_value)
+                .transpose()?,
+        })
+    }
+}
+
+/// Sum of the telemetry counters of several aggregators.
+pub fn add_counters(a: &Counters, b: &Counters) -> Counters {
+    Counters {
+        accepted: a.accepted + b.accepted,
+        foreign: a.foreign + b.foreign,
+        malformed: a.malformed + b.malformed,
+        stale: a.stale + b.stale,
+        lost: a.lost + b.lost,
+        runs_with_gaps: a.runs_with_gaps + b.runs_with_gaps,
+        dead_nodes_cleaned: a.dead_nodes_cleaned + b.dead_nodes_cleaned,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shares_parse_and_partition_the_runs() {
+        assert_eq!(Share::parse("1/4"), Ok(Share { index: 1, count: 4 }));
+        for bad in ["4/4", "1", "a/2", "0/0", "-1/3"] {
+            let e = Share::parse(bad).expect_err(bad);
+            assert!(e.contains(bad), "{e}");
+        }
+        let shares: Vec<Share> = (0..3).map(|index| Share { index, count: 3 }).collect();
+        for id in 0..20u32 {
+            assert_eq!(shares.iter().filter(|s| s.contains(id)).count(), 1);
+        }
+        assert!(in_share(None, 7));
+        assert_eq!(Share { index: 2, count: 5 }.to_string(), "2/5");
+    }
+}
