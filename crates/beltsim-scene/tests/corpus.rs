@@ -58,7 +58,9 @@ fn paper_configs_cover_figures_1_to_7() {
         "fig4b", "fig4c", "fig4d", "fig4e", "fig5a", "fig5b", "fig5c", "fig5d", "fig6", "fig7a",
         "fig7b", "fig7c",
     ] {
-        let p = root().join("configs/paper/scenes").join(format!("{fig}.toml"));
+        let p = root()
+            .join("configs/paper/scenes")
+            .join(format!("{fig}.toml"));
         let s = load_and_check(&p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.scene.name, fig);
     }
