@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The test command: formatting, lints (warnings denied), the kernel's dependency rule, and
-# every test of the workspace. Run from anywhere; exits non-zero on the first failure.
+# The test command: formatting, lints (warnings denied), the kernel's dependency rule, every
+# test of the workspace, the Rerun recordings, and a study on a real Slurm (tools/slurm_test.sh,
+# which needs root). Run from anywhere; exits non-zero on the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -49,3 +50,6 @@ for _ in $(seq 50); do kill -0 "$server" 2>/dev/null || break; sleep 0.1; done
 pkill -KILL -f -- "--save $out/streamed.rrd" || true
 .venv/bin/python tools/check_rrd.py "$out/live" --trajectories
 .venv/bin/python tools/check_rrd.py "$out/live" --rrd "$out/streamed.rrd" --trajectories
+
+echo "== a study on a real Slurm, against a local run (installs slurm-wlm and munge; needs root)"
+tools/slurm_test.sh

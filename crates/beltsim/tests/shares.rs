@@ -1,0 +1,184 @@
+//! A study run in shares (what the Slurm array tasks run, here without Slurm) and merged by
+//! `beltsim aggregate`: the results equal a local run's bit for bit; a missing share is reported
+//! by task and `--resume` finishes it; partial aggregates of another plan are refused.
+//! `tools/slurm_test.sh` runs the same through a real Slurm.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("beltsim-shares-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d
+}
+
+/// A study file in `dir`: `freqs` x `seeds`, short runs of `cycles` averaged cycles.
+fn study(dir: &Path, name: &str, freqs: &[f64], seeds: u32, cycles: u64) -> PathBuf {
+    let scene = root().join("configs/paper/scenes/default.toml");
+    let values: Vec<String> = freqs.iter().map(|f| format!("{f:.1}")).collect();
+    let text = format!(
+        "[study]\nname = \"{name}\"\nscene = \"{}\"\nseeds = {seeds}\nretries = 2\n\
+         set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles={cycles}\", \
+         \"protocol.settle_max_s=0.3\", \"output.bin_count=15\"]\n\n\
+         [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [{}]\n",
+        scene.display(),
+        values.join(", ")
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).expect("write study");
+    p
+}
+
+fn beltsim(args: &[&str], paths: &[&Path]) -> std::process::Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_beltsim"));
+    c.args(args);
+    for p in paths {
+        c.arg(p);
+    }
+    c.output().expect("run beltsim")
+}
+
+fn ok(o: std::process::Output) -> std::process::Output {
+    assert!(
+        o.status.success(),
+        "beltsim failed ({}): {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn results_json(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("results.json")).expect("results.json");
+    serde_json::from_str(&text).expect("json")
+}
+
+/// The runs' rows without their wall times (which differ between two runs of a seed).
+fn runs_without_wall_time(v: &serde_json::Value) -> Vec<serde_json::Value> {
+    v["runs"]
+        .as_array()
+        .expect("runs")
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            r.as_object_mut().expect("run row").remove("wall_time_s");
+            r
+        })
+        .collect()
+}
+
+fn share(study_or_dir: &Path, out: &Path, share: &str, first: bool) -> std::process::Output {
+    if first {
+        beltsim(
+            &["run", "--quiet", "--jobs", "2", "--share", share],
+            &[study_or_dir, Path::new("--out"), out],
+        )
+    } else {
+        beltsim(
+            &[
+                "run", "--quiet", "--jobs", "2", "--share", share, "--resume",
+            ],
+            &[out],
+        )
+    }
+}
+
+#[test]
+fn shares_merge_into_the_local_results_bit_for_bit() {
+    let dir = tmp("merge");
+    let s = study(&dir, "shares", &[20.0, 40.0, 60.0], 3, 4);
+    let local = dir.join("local");
+    ok(beltsim(
+        &["run", "--quiet", "--jobs", "2"],
+        &[&s, Path::new("--out"), &local],
+    ));
+    let split = dir.join("split");
+    ok(share(&s, &split, "0/3", true));
+    // One share of three done: the aggregate reports the other two by task, and exits with 3.
+    let o = beltsim(&["aggregate"], &[&split]);
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("task 1 of 3: no partial aggregate") && e.contains("runs: 1, 4, 7"),
+        "{e}"
+    );
+    assert!(e.contains("task 2 of 3") && e.contains("--resume"), "{e}");
+    assert_eq!(
+        results_json(&split)["missing_runs"],
+        serde_json::json!([1, 2, 4, 5, 7, 8])
+    );
+    ok(share(&s, &split, "2/3", false));
+    ok(share(&s, &split, "1/3", false));
+    ok(beltsim(&["aggregate", "--quiet"], &[&split]));
+    let (a, b) = (results_json(&local), results_json(&split));
+    // JSON prints every f64 exactly: equal text is equal bits.
+    assert_eq!(a["rows"], b["rows"]);
+    assert_eq!(a["rows"].as_array().map(Vec::len), Some(3 * (1 + 15 + 15)));
+    assert_eq!(runs_without_wall_time(&a), runs_without_wall_time(&b));
+    assert_eq!(b["missing_runs"], serde_json::json!([]));
+    assert_eq!(b["failed_runs"], serde_json::json!([]));
+    // The telemetry of the three shares adds up to what one aggregator saw.
+    assert_eq!(b["telemetry"]["lost"], 0);
+    assert_eq!(a["telemetry"]["accepted"], b["telemetry"]["accepted"]);
+    assert_eq!(
+        std::fs::read(local.join("results.csv")).expect("csv"),
+        std::fs::read(split.join("results.csv")).expect("csv")
+    );
+    for f in [
+        "vx.png",
+        "profile_rho.png",
+        "profile_ux.png",
+        "study.rrd",
+        "partials/task-0000.bin",
+        "partials/task-0001.rrd",
+        "telemetry-task-2.json",
+    ] {
+        assert!(split.join(f).is_file(), "{f}");
+    }
+    // A share's partial aggregate in another study's folder is refused, naming the file.
+    let other = dir.join("other");
+    let s2 = study(&dir, "other", &[30.0], 3, 2);
+    ok(share(&s2, &other, "0/3", true));
+    std::fs::copy(
+        split.join("partials/task-0001.bin"),
+        other.join("partials/task-0001.bin"),
+    )
+    .expect("copy");
+    let o = beltsim(&["aggregate"], &[&other]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("task-0001.bin") && e.contains("another plan"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_shares_and_launcher_options_are_refused() {
+    let dir = tmp("bad");
+    let s = study(&dir, "bad", &[30.0], 2, 2);
+    let o = beltsim(&["run", "--share", "2/2"], &[&s]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("INDEX/COUNT"));
+    let o = beltsim(
+        &["run", "--launcher", "slurm", "--share", "0/2"],
+        &[&s, Path::new("--out"), &dir.join("o")],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--share"));
+    let o = beltsim(&["aggregate"], &[&dir]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("plan.json"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
