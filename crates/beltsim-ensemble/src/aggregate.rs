@@ -7,7 +7,7 @@
 //! contributions, all partials together, in run order: the arithmetic of a local study, so the
 //! results equal a local run's bit for bit (merging the tasks' [`PointStats`] with
 //! [`PointStats::merge`] gives the same figures only to rounding, which for a sum of squared
-//! deviations much smaller than the squared mean can reach 1e-8 relative). They are checked
+//! deviations much smaller than the squared mean reaches 1e-9 relative and more). They are checked
 //! against the run records (each covered run has its record, and the statistics recomputed from
 //! the records are the same bits) and against the merged [`PointStats`] (to
 //! [`MERGE_TOLERANCE`]). Runs without a record are reported per task, with the command that
@@ -28,8 +28,8 @@ use beltsim_stats::Running;
 
 /// Largest relative difference allowed between the tasks' statistics merged with
 /// [`PointStats::merge`] and those rebuilt from the runs' contributions in run order (merging
-/// rounds differently from adding one run at a time; sums of squared deviations are compared on
-/// the scale of the squared mean).
+/// rounds differently from adding one run at a time: means are compared on the scale of the
+/// larger of the mean and the spread, sums of squared deviations on that of `1e-6 n mean^2`).
 pub const MERGE_TOLERANCE: f64 = 1e-9;
 
 /// A task (share) that did not finish all its runs.
@@ -165,15 +165,27 @@ fn rel_running(a: &Running, b: &Running) -> f64 {
     if a.n != b.n {
         return f64::INFINITY;
     }
-    // m2 is a sum of squares: compare it on the scale of the squared mean, where a spread
-    // that is tiny against the mean is rounding-limited.
-    let scale = (a.n as f64) * a.mean.abs().max(b.mean.abs()).powi(2);
-    let m2 = if a.m2 == b.m2 {
+    // Rounding moves the mean on the scale of the spread when the mean is near zero, and the sum
+    // of squared deviations on the scale of n mean^2 when the spread is tiny against the mean.
+    let n = a.n.max(1) as f64;
+    let mean = a.mean.abs().max(b.mean.abs());
+    let sd = (a.m2.abs().max(b.m2.abs()) / n).sqrt();
+    let dm = if a.mean == b.mean {
         0.0
     } else {
-        (a.m2 - b.m2).abs() / a.m2.abs().max(b.m2.abs()).max(scale * 1e-16).max(1e-300)
+        (a.mean - b.mean).abs() / mean.max(sd).max(1e-300)
     };
-    rel(a.mean, b.mean).max(m2)
+    let d2 = if a.m2 == b.m2 {
+        0.0
+    } else {
+        (a.m2 - b.m2).abs()
+            / a.m2
+                .abs()
+                .max(b.m2.abs())
+                .max(1e-6 * n * mean * mean)
+                .max(1e-300)
+    };
+    dm.max(d2)
 }
 
 /// Largest relative difference between two sets of point statistics (infinite where their
@@ -365,4 +377,50 @@ fn log_blocks(rec: &Recorder, run: u32, r: &RunRecord) -> Result<()> {
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats_of(values: &[f64]) -> PointStats {
+        PointStats {
+            vx: Running::of(values),
+            ..PointStats::default()
+        }
+    }
+
+    #[test]
+    fn merging_rounds_differently_and_the_check_allows_it() {
+        // Six values spread by 1e-6 of their mean, in two shares: the merge's sum of squares
+        // differs from the sequential one far beyond 1e-12 relative, within the check's scale.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut worst_raw, mut worst_checked) = (0.0f64, 0.0f64);
+        for _ in 0..500 {
+            let v: Vec<f64> = (0..6).map(|_| 0.8 + 1e-6 * uniform()).collect();
+            let whole = stats_of(&v);
+            let even: Vec<f64> = v.iter().step_by(2).copied().collect();
+            let odd: Vec<f64> = v.iter().skip(1).step_by(2).copied().collect();
+            let merged = stats_of(&even).merge(&stats_of(&odd));
+            worst_raw = worst_raw.max((merged.vx.m2 - whole.vx.m2).abs() / whole.vx.m2);
+            worst_checked = worst_checked.max(max_rel_diff(&[merged], &[whole]));
+        }
+        eprintln!(
+            "m2: merge against push up to {worst_raw:e} relative; {worst_checked:e} as checked"
+        );
+        assert!(worst_raw > 1e-10, "{worst_raw}");
+        assert!(worst_checked <= MERGE_TOLERANCE, "{worst_checked}");
+        // A different count is no rounding.
+        let v = [1.0, 2.0, 3.0];
+        assert_eq!(
+            max_rel_diff(&[stats_of(&v[..2])], &[stats_of(&v)]),
+            f64::INFINITY
+        );
+    }
 }
