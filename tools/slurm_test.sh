@@ -9,7 +9,8 @@
 #      job (missing runs by task, exit code 3), and `beltsim run --resume DIR --launcher slurm`
 #      resubmits that task alone and finishes the study, again equal to the local run.
 # If Slurm cannot start here, it fails loudly with the daemons' logs: it never passes by skipping.
-# Stops the daemons it started at the end. Run from anywhere; about a minute.
+# Stops the daemons it started and removes its slurm.conf at the end. Run from anywhere, as root;
+# about a minute.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -57,6 +58,9 @@ cleanup() {
         [ -z "$alive" ] && break
         sleep 0.1
     done
+    if grep -q "^# beltsim slurm_test" /etc/slurm/slurm.conf 2>/dev/null; then
+        rm -f /etc/slurm/slurm.conf
+    fi
     rm -rf "$work" || true
 }
 trap cleanup EXIT
