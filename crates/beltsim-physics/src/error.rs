@@ -25,7 +25,8 @@ impl std::fmt::Display for Phase {
 #[derive(Clone, Debug, PartialEq)]
 pub enum SetupError {
     /// The time step is past the stability bound of the scene's stiffest or most damped
-    /// contact.
+    /// contact, or the contacts are too soft for the scene's fastest impact
+    /// ([`Refusal::kind`]).
     Unstable(Refusal),
     /// The discs do not fit the placement region.
     DoesNotFit {
@@ -100,6 +101,8 @@ pub struct Abort {
     pub particle: Option<usize>,
     /// The offending value (overlap fraction, relative residual, or the non-finite value).
     pub value: f64,
+    /// The setup's stability margin, largest stable dt / dt (below 1 only with the check off).
+    pub stability_margin: f64,
 }
 
 impl std::fmt::Display for Abort {
@@ -126,10 +129,28 @@ impl std::fmt::Display for Abort {
         if let Some(p) = self.particle {
             write!(f, " (disc {p})")?;
         }
-        write!(
-            f,
-            "; the time step is probably too large for the contacts (see `beltsim check`)"
-        )
+        let m = self.stability_margin;
+        if !(m >= 1.0) {
+            write!(
+                f,
+                "; the time step is past its stability bound (margin {m:.2}, see `beltsim check`)"
+            )
+        } else if m < 2.0 || !matches!(self.kind, AbortKind::Overlap { .. }) {
+            write!(
+                f,
+                "; the time step is probably too large for the contacts (stability margin \
+                 {m:.2}, see `beltsim check`)"
+            )
+        } else {
+            // Well within the bound, a deep overlap is the contact law's, not the integrator's:
+            // the springs are too soft for the speeds of the impact.
+            write!(
+                f,
+                "; the time step is well within its stability bound (margin {m:.2}): the contacts \
+                 are too soft for the impact speeds of this scene (a stiffer Y, a gentler drive, or \
+                 a denser start)"
+            )
+        }
     }
 }
 

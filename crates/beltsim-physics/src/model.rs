@@ -208,12 +208,24 @@ pub struct Guards {
     /// other, which only an unstable step produces.
     pub max_overlap_fraction: Real,
     /// Largest energy-balance residual allowed, relative to the energy that has flowed
-    /// through the system (work of the belt + dissipation + kinetic energy scale); default 0.05.
+    /// through the system: |work of the belt| + dissipation, plus the largest kinetic energy seen
+    /// in the phase, plus a floor of `1e-3 N g <d>`; default 0.05.
     pub energy_tolerance: Real,
     /// Coordination factor of the stability check: how many contacts may load one disc along
     /// one line (stiffness and damping add up); default 2, calibrated: with it, every paper-scene
     /// run past the bound tripped the energy guard and every run within it closed its balance.
     pub coordination: Real,
+    /// Damping coordination of the stability check: how many damped contacts may add up on one
+    /// disc in the pure-damping bound `gamma dt <= G_max / (damping_coordination gamma)`
+    /// (default 4.5). The dashpots act on the whole relative velocity (normal and shear), so the
+    /// fastest damped mode of a packing relaxes at the largest eigenvalue of its contact graph's
+    /// Laplacian times `gamma m_eff / m`: 9/2 gamma for a triangular packing of equal discs, `z
+    /// gamma` for a small disc caged by `z` heavy ones. Calibrated on overdamped contacts
+    /// (gamma = 1000 g, Gear 6): the bound is 3.63e-6 s, runs are stable at 3.8e-6 s and lose
+    /// their energy balance at 4.4e-6 s (docs/STABILITY.md).
+    /// It matters only for damping-dominated contacts; the combined bound with `coordination`
+    /// sets dt for the paper's contacts.
+    pub damping_coordination: Real,
     /// Refuse a time step past the stability bound (default true). Off only to demonstrate the
     /// runtime guards.
     pub check_stability: bool,
@@ -225,6 +237,7 @@ impl Default for Guards {
             max_overlap_fraction: 0.9,
             energy_tolerance: 0.05,
             coordination: 2.0,
+            damping_coordination: 4.5,
             check_stability: true,
         }
     }

@@ -92,6 +92,11 @@ pub struct EnergyLedger {
     pub dissipated: f64,
     /// Sum of |work| and dissipation increments: the energy that flowed through the system.
     pub throughput: f64,
+    /// Largest kinetic energy seen at a check since the start of the phase: the energy that
+    /// gravity and the springs exchange with the motion, which the throughput does not count
+    /// (a single disc bouncing without loss has no throughput at all).
+    #[serde(default)]
+    pub kinetic_max: f64,
     /// Largest |residual| / scale seen.
     pub worst_relative: f64,
     prev_work: f64,
@@ -180,7 +185,7 @@ pub struct Simulation {
 }
 
 /// Placement lattice pitch, in units of the largest diameter.
-const LATTICE_PITCH: f64 = 1.05;
+pub(crate) const LATTICE_PITCH: f64 = 1.05;
 /// Re-sort discs into cell order every this many list builds (large systems only).
 const SORT_EVERY_BUILDS: u64 = 64;
 /// Systems at least this large are kept in cell order.
@@ -581,6 +586,7 @@ impl Simulation {
             time_s: self.time_s(),
             particle: slot.map(|s| self.id[s] as usize),
             value,
+            stability_margin: self.stability.margin,
         }
     }
 
@@ -664,11 +670,13 @@ impl Simulation {
                 ));
             }
         }
+        let ke = self.kinetic_energy();
         let e = self.total_energy();
+        self.ledger.kinetic_max = self.ledger.kinetic_max.max(ke);
         let l = &self.ledger;
         let residual = e - l.e0 - l.work + l.dissipated;
         let floor = 1e-3 * self.n() as f64 * self.model.gravity_m_s2 * self.model.mean_diameter_m;
-        let scale = l.throughput + floor;
+        let scale = l.throughput + l.kinetic_max + floor;
         let rel = residual / scale;
         if rel.abs() > self.ledger.worst_relative {
             self.ledger.worst_relative = rel.abs();

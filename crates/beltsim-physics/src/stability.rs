@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use crate::integrator::{correct_one, predict_one, values};
 use crate::model::{effective_mass, Model, Protocol, Scheme, TimeStep};
+use crate::sim::LATTICE_PITCH;
 
 /// Spectral radius tolerance: a pure-damping map has an exact eigenvalue 1 (the neutral
 /// position mode), so "stable" means `rho <= 1 + RHO_TOL`.
@@ -100,8 +101,12 @@ pub struct ContactCase {
     pub contact_time_s: Option<f64>,
     /// Normal restitution `exp(-damping t_c / 2)`; 0 when overdamped.
     pub restitution: f64,
-    /// Largest stable dt (s) with `coordination` contacts adding along one line.
+    /// Largest stable dt (s): the smaller of the combined bound (`coordination` contacts adding
+    /// along one line: `w0 sqrt(c)`, `c max(gamma, gamma_s)`) and the pure-damping bound
+    /// (`damping_coordination` dashpots on one disc).
     pub max_stable_dt_s: f64,
+    /// Which of the two sets `max_stable_dt_s`: "oscillation" or "damping".
+    pub bound: &'static str,
 }
 
 /// What the setup check found.
@@ -111,6 +116,8 @@ pub struct StabilityReport {
     pub scheme: Scheme,
     /// Coordination factor used.
     pub coordination: f64,
+    /// Damping coordination factor used.
+    pub damping_coordination: f64,
     /// All contact kinds of the scene.
     pub cases: Vec<ContactCase>,
     /// The time step that the protocol asks for (s).
@@ -129,6 +136,92 @@ pub struct StabilityReport {
     pub scheme_max_w_dt: f64,
     /// Pure-damping bound `gamma dt` of the scheme (w = 0).
     pub scheme_max_g_dt: f64,
+    /// The overlap that the scene's fastest impact is expected to produce.
+    pub impact: ImpactEstimate,
+    /// `<d>` (m), for the messages in scene units.
+    pub mean_diameter_m: f64,
+    /// g (m/s^2), for the messages in scene units.
+    pub gravity_m_s2: f64,
+}
+
+/// Packing fraction of a settled polydisperse bed of discs (random close packing), used to
+/// estimate how far the top of the bed falls after the start from the placement lattice.
+pub const PACKING_FRACTION: f64 = 0.82;
+
+/// The deepest overlap the scene's fastest impact is expected to produce: the largest disc
+/// squeezing the smallest against the bed (or the belt) at the fastest speed of the scene,
+/// undamped, two springs in series: `delta = v sqrt(m_max / (2 Y))` (a single disc: `v
+/// sqrt(m_i / Y)` against the belt). This is an estimate, not a bound: the paper's most violent
+/// scenes (80 Hz, A_z = 1.5 `<d>`) estimate 0.72 of `d_min` and reach about 0.6.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ImpactEstimate {
+    /// Peak belt speed `2 pi f sqrt(A_x^2 + A_z^2)` (m/s).
+    pub belt_speed_m_s: f64,
+    /// Speed at which the top of the bed lands after the start (m/s): free fall over the height
+    /// the bed loses when it packs from the placement lattice (pitch 1.05 d_max) to the packing
+    /// fraction [`PACKING_FRACTION`].
+    pub drop_speed_m_s: f64,
+    /// Which of the two is the larger: "belt" or "start".
+    pub source: &'static str,
+    /// Expected overlap at that speed, as a fraction of the smallest diameter.
+    pub overlap: f64,
+    /// The overlap guard it is compared with (`Guards::max_overlap_fraction`).
+    pub limit: f64,
+    /// Largest impact speed (m/s) whose overlap stays within the guard.
+    pub max_speed_m_s: f64,
+    /// Smallest `Y / <m>` (1/s^2) for which the overlap stays within the guard.
+    pub min_stiffness_per_s2: f64,
+}
+
+/// The impact estimate of a scene (see [`ImpactEstimate`]).
+pub fn impact_estimate(model: &Model, protocol: &Protocol) -> ImpactEstimate {
+    let b = &model.belt;
+    let belt_speed_m_s = b.omega() * b.amplitude_x_m.hypot(b.amplitude_z_m);
+    let (lo, hi) = (model.diameter_min_m, model.diameter_max_m);
+    let pitch = LATTICE_PITCH * hi;
+    let cols = ((model.width_m / pitch).floor() as usize).max(1);
+    let rows = model.count.div_ceil(cols);
+    let lattice_h = rows as f64 * pitch;
+    let mean_d2 = (lo * lo + lo * hi + hi * hi) / 3.0;
+    let packed_h = model.count as f64 * std::f64::consts::PI * mean_d2
+        / (4.0 * model.width_m * PACKING_FRACTION);
+    let drop = (lattice_h - packed_h).max(0.0);
+    let drop_speed_m_s = (2.0 * model.gravity_m_s2 * drop).sqrt();
+    let (v, source) = if drop_speed_m_s > belt_speed_m_s {
+        (drop_speed_m_s, "start")
+    } else {
+        (belt_speed_m_s, "belt")
+    };
+    let k = model.contact.stiffness_per_s2;
+    // Overlap per unit speed (s), as a fraction of the smaller diameter of the contact.
+    let per_speed = if model.count > 1 {
+        (model.mass_of(hi) / (2.0 * k)).sqrt() / lo
+    } else {
+        [lo, hi]
+            .iter()
+            .map(|&d| (model.mass_of(d) / k).sqrt() / d.min(model.mean_diameter_m))
+            .fold(0.0, f64::max)
+    };
+    let overlap = v * per_speed;
+    let limit = protocol.guards.max_overlap_fraction;
+    ImpactEstimate {
+        belt_speed_m_s,
+        drop_speed_m_s,
+        source,
+        overlap,
+        limit,
+        max_speed_m_s: limit / per_speed,
+        min_stiffness_per_s2: k * (overlap / limit).powi(2),
+    }
+}
+
+/// How contacts add up on one disc in the stability bound.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Coordination {
+    /// Contacts along one line in the combined (spring and dashpot) bound.
+    pub contacts: f64,
+    /// Dashpots on one disc in the pure-damping bound.
+    pub dashpots: f64,
 }
 
 fn case(
@@ -137,13 +230,23 @@ fn case(
     damping: f64,
     shear: f64,
     scheme: Scheme,
-    coordination: f64,
+    coordination: Coordination,
 ) -> ContactCase {
     let wd2 = w0 * w0 - 0.25 * damping * damping;
     let contact_time_s = (wd2 > 0.0).then(|| std::f64::consts::PI / wd2.sqrt());
     let restitution = contact_time_s.map_or(0.0, |tc| (-0.5 * damping * tc).exp());
-    let w_eff = w0 * coordination.sqrt();
-    let g_eff = coordination * damping.max(shear);
+    let c = coordination.contacts;
+    let w_eff = w0 * c.sqrt();
+    let g_max = damping.max(shear);
+    let combined = max_stable_dt(scheme, w_eff, c * g_max);
+    // Pure damping: the dashpots of several contacts on one disc add their rates (normal and
+    // shear alike act on the whole relative velocity); a spring does not relax this bound.
+    let damped = max_stable_dt(scheme, 0.0, coordination.dashpots * g_max);
+    let (max_stable_dt_s, bound) = if damped < combined {
+        (damped, "damping")
+    } else {
+        (combined, "oscillation")
+    };
     ContactCase {
         name,
         omega0_per_s: w0,
@@ -151,13 +254,18 @@ fn case(
         shear_per_s: shear,
         contact_time_s,
         restitution,
-        max_stable_dt_s: max_stable_dt(scheme, w_eff, g_eff),
+        max_stable_dt_s,
+        bound,
     }
 }
 
 /// The contact kinds of a scene: pairs of the smallest, mean and largest discs, each extreme
 /// against the belt, and against the obstacle if there is one.
-pub fn contact_cases(model: &Model, scheme: Scheme, coordination: f64) -> Vec<ContactCase> {
+pub fn contact_cases(
+    model: &Model,
+    scheme: Scheme,
+    coordination: Coordination,
+) -> Vec<ContactCase> {
     let k = model.contact.stiffness_per_s2;
     let gn = model.contact.damping_normal_per_s;
     let gs = model.contact.damping_shear_per_s;
@@ -205,13 +313,58 @@ pub fn contact_cases(model: &Model, scheme: Scheme, coordination: f64) -> Vec<Co
 /// Why a time step was refused.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Refusal {
-    /// The full report.
-    pub report: StabilityReport,
+    /// The full report (boxed: it is large, and errors travel by value).
+    pub report: Box<StabilityReport>,
+    /// Which check refused.
+    pub kind: RefusalKind,
+}
+
+/// Which setup check refused a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RefusalKind {
+    /// The time step is past the stability bound of a contact.
+    TimeStep,
+    /// The contacts are too soft for the scene's fastest impact ([`ImpactEstimate`]).
+    Impact,
 }
 
 impl std::fmt::Display for Refusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let r = &self.report;
+        if self.kind == RefusalKind::Impact {
+            let i = &r.impact;
+            let g_m_per_d = |k: f64| k * r.mean_diameter_m / r.gravity_m_s2.max(f64::MIN_POSITIVE);
+            return write!(
+                f,
+                "the contacts are too soft for the impacts of this scene: at the {} speed of \
+                 {:.3} m/s ({}), the largest disc squeezing the smallest against the bed overlaps \
+                 it by about {:.2} of its diameter, past the overlap guard {} (the estimate of \
+                 `beltsim check`); the contacts bear impacts up to {:.3} m/s: use Y >= {:.3e} \
+                 g<m>/<d> (Y/<m> >= {:.3e} 1/s^2), or a gentler {}",
+                i.source,
+                if i.source == "start" {
+                    i.drop_speed_m_s
+                } else {
+                    i.belt_speed_m_s
+                },
+                if i.source == "start" {
+                    "the top of the bed landing after the start from the placement lattice"
+                } else {
+                    "peak belt speed 2 pi f sqrt(A_x^2 + A_z^2)"
+                },
+                i.overlap,
+                i.limit,
+                i.max_speed_m_s,
+                g_m_per_d(i.min_stiffness_per_s2),
+                i.min_stiffness_per_s2,
+                if i.source == "start" {
+                    "start (a shallower bed)"
+                } else {
+                    "drive (smaller f, A_z or A_x)"
+                }
+            );
+        }
         let case = r.cases.iter().find(|c| c.name == r.limiting_case);
         write!(
             f,
@@ -222,7 +375,17 @@ impl std::fmt::Display for Refusal {
             r.scheme.name(),
             r.limiting_case
         )?;
-        if let Some(c) = case {
+        if let Some(c) = case.filter(|c| c.bound == "damping") {
+            write!(
+                f,
+                " (pure damping: damping = {:.4e} 1/s, {} dashpots on one disc: gamma_eff dt = \
+                 {:.3}, past the scheme's pure-damping bound gamma dt <= {:.3})",
+                c.damping_per_s.max(c.shear_per_s),
+                r.damping_coordination,
+                c.damping_per_s.max(c.shear_per_s) * r.damping_coordination * r.dt_s,
+                r.scheme_max_g_dt
+            )?;
+        } else if let Some(c) = case {
             write!(
                 f,
                 " (w0 = {:.4e} 1/s, damping = {:.4e} 1/s, coordination {}: w_eff dt = {:.3}, \
@@ -256,7 +419,15 @@ fn steps_per_cycle_for(dt_max: f64, period: f64) -> u64 {
 pub fn analyze(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Refusal> {
     let scheme = protocol.scheme;
     let coordination = protocol.guards.coordination;
-    let cases = contact_cases(model, scheme, coordination);
+    let damping_coordination = protocol.guards.damping_coordination;
+    let cases = contact_cases(
+        model,
+        scheme,
+        Coordination {
+            contacts: coordination,
+            dashpots: damping_coordination,
+        },
+    );
     let (limiting_case, max_dt) = cases
         .iter()
         .map(|c| (c.name.clone(), c.max_stable_dt_s))
@@ -288,6 +459,7 @@ pub fn analyze(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Re
     let report = StabilityReport {
         scheme,
         coordination,
+        damping_coordination,
         cases,
         dt_s,
         steps_per_cycle,
@@ -297,9 +469,21 @@ pub fn analyze(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Re
         margin: max_dt / dt_s,
         scheme_max_w_dt: max_stable_dt(scheme, 1.0, 0.0),
         scheme_max_g_dt: max_stable_dt(scheme, 0.0, 1.0),
+        impact: impact_estimate(model, protocol),
+        mean_diameter_m: model.mean_diameter_m,
+        gravity_m_s2: model.gravity_m_s2,
     };
     if protocol.guards.check_stability && dt_s > max_dt {
-        return Err(Refusal { report });
+        return Err(Refusal {
+            report: Box::new(report),
+            kind: RefusalKind::TimeStep,
+        });
+    }
+    if protocol.guards.check_stability && !(report.impact.overlap <= report.impact.limit) {
+        return Err(Refusal {
+            report: Box::new(report),
+            kind: RefusalKind::Impact,
+        });
     }
     Ok(report)
 }

@@ -106,3 +106,134 @@ fn a_blown_up_state_is_caught_as_non_finite() {
     assert!(matches!(e.kind, AbortKind::NonFinite { .. }), "{e}");
     assert_eq!(e.particle, Some(0));
 }
+
+/// The paper's scene at 40 Hz with `gamma = gamma_s = 1000 g` (10^4 1/s): overdamped contacts.
+fn overdamped() -> (Model, Protocol) {
+    let mut m = Model::paper();
+    m.contact.damping_normal_per_s = 1000.0 * m.gravity_m_s2;
+    m.contact.damping_shear_per_s = 1000.0 * m.gravity_m_s2;
+    let mut p = Protocol::paper(&m);
+    p.settle_max_s = 0.2;
+    p.transient_cycles = 1;
+    p.average_cycles = 2;
+    (m, p)
+}
+
+#[test]
+fn overdamped_contacts_are_bounded_by_the_dashpots_of_a_packing() {
+    // Regression: with only the combined bound (2 contacts along a line) the largest "safe" dt
+    // was 8.0e-6 s, and a run there (even at 4.4e-6 s) lost its energy balance (residual ~1,
+    // silently, with small overlaps) once the bed packed. With 4.5 dashpots on one disc the
+    // bound is G_max / (4.5 gamma) = 0.163 / 4.5e4 = 3.63e-6 s; runs are stable up to about
+    // 3.8e-6 s.
+    let (m, p) = overdamped();
+    let e = stability::analyze(&m, &p).expect_err("paper step refused");
+    let msg = e.to_string();
+    assert_eq!(e.kind, stability::RefusalKind::TimeStep);
+    assert!(msg.contains("pure damping"), "{msg}");
+    let r = &e.report;
+    let g6 = r.scheme_max_g_dt;
+    assert!(
+        (r.max_stable_dt_s - g6 / (4.5 * 1e4)).abs() < 1e-9,
+        "{}",
+        r.max_stable_dt_s
+    );
+    assert!((3.6e-6..3.7e-6).contains(&r.max_stable_dt_s));
+    // At the largest safe dt the run closes its balance.
+    let (m2, mut p2) = overdamped();
+    p2.time_step = TimeStep::Seconds(r.max_stable_dt_s);
+    let out = Simulation::new(m2, p2)
+        .expect("the safe dt is accepted")
+        .run(&mut |_| {})
+        .expect("stable at the safe dt");
+    assert!(
+        out.energy.worst_relative < 0.005,
+        "{}",
+        out.energy.worst_relative
+    );
+    // 21% past it, with the check off, the energy guard stops it.
+    let (m3, mut p3) = overdamped();
+    p3.time_step = TimeStep::Seconds(4.4e-6);
+    p3.guards.check_stability = false;
+    let a = Simulation::new(m3, p3)
+        .expect("setup without the check")
+        .run(&mut |_| {})
+        .expect_err("unstable past the damping bound");
+    assert!(matches!(a.kind, AbortKind::EnergyBalance { .. }), "{a}");
+    assert!(a.stability_margin < 1.0, "{}", a.stability_margin);
+}
+
+#[test]
+fn a_single_bouncing_disc_closes_its_energy_balance() {
+    // Regression: N = 1 has no dissipation to speak of while it falls and bounces, so a scale
+    // of throughput alone made a 1e-3 relative error of its kinetic energy look like 0.12 and
+    // aborted the settling. The kinetic energy is now part of the scale.
+    let mut m = Model::paper();
+    m.count = 1;
+    let mut p = Protocol::paper(&m);
+    p.transient_cycles = 2;
+    p.average_cycles = 4;
+    let out = Simulation::new(m, p)
+        .expect("setup")
+        .run(&mut |_| {})
+        .expect("a single disc runs");
+    assert!(
+        out.energy.worst_relative < 0.02,
+        "{}",
+        out.energy.worst_relative
+    );
+    assert!(out.energy.kinetic_max > 0.0);
+    assert!(
+        out.max_overlap > 0.0 && out.max_overlap < 0.5,
+        "{}",
+        out.max_overlap
+    );
+}
+
+#[test]
+fn contacts_too_soft_for_the_drive_are_refused_and_would_have_aborted() {
+    // The paper's most violent scene (80 Hz, A_z = 1.5 <d>, alpha = pi/4) is accepted: estimate
+    // 0.72 of d_min (it reaches about 0.6).
+    let mut m = Model::paper();
+    m.belt.frequency_hz = 80.0;
+    m.belt.amplitude_z_m = 1.5e-3;
+    m.belt.amplitude_x_m = 1.5e-3;
+    let p = Protocol::paper(&m);
+    let r = stability::analyze(&m, &p).expect("80 Hz, A_z = 1.5 <d> accepted");
+    assert!(
+        (r.impact.overlap - 0.715).abs() < 0.01,
+        "{}",
+        r.impact.overlap
+    );
+    assert_eq!(r.impact.source, "belt");
+    // 200 Hz: peak belt speed 1.78 m/s, estimate 1.19 of d_min: refused with the numbers.
+    let mut m = Model::paper();
+    m.belt.frequency_hz = 200.0;
+    let mut p = Protocol::paper(&m);
+    let e = stability::analyze(&m, &p).expect_err("200 Hz refused");
+    assert_eq!(e.kind, stability::RefusalKind::Impact);
+    let i = &e.report.impact;
+    assert!(
+        (i.belt_speed_m_s - 1.777).abs() < 1e-3,
+        "{}",
+        i.belt_speed_m_s
+    );
+    assert!((i.overlap - 1.19).abs() < 0.01, "{}", i.overlap);
+    // Y/<m> >= 1e7 (1.19/0.9)^2 = 1.75e7 1/s^2.
+    assert!((i.min_stiffness_per_s2 / 1.75e7 - 1.0).abs() < 0.02);
+    let msg = e.to_string();
+    assert!(
+        msg.contains("too soft") && msg.contains("use Y >="),
+        "{msg}"
+    );
+    // Run anyway, it ends at the overlap guard (0.903 of d_min at t = 0.10 s), and the abort
+    // says that the step is not to blame.
+    p.guards.check_stability = false;
+    let a = Simulation::new(m, p)
+        .expect("setup without the check")
+        .run(&mut |_| {})
+        .expect_err("too soft for 200 Hz");
+    assert!(matches!(a.kind, AbortKind::Overlap { .. }), "{a}");
+    assert!(a.stability_margin > 20.0);
+    assert!(a.to_string().contains("too soft"), "{a}");
+}

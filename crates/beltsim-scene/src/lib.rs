@@ -234,6 +234,9 @@ pub struct IntegratorSpec {
     pub auto_stability_fraction: f64,
     /// Contacts adding up along one line in the stability check (default 2).
     pub coordination: f64,
+    /// Dashpots adding up on one disc in the pure-damping bound of the stability check
+    /// (default 4.5: a triangular packing of equal discs).
+    pub damping_coordination: f64,
     /// Refuse a dt past the stability bound (default true).
     pub check_stability: bool,
 }
@@ -246,6 +249,7 @@ impl Default for IntegratorSpec {
             steps_per_contact: 50.0,
             auto_stability_fraction: 0.5,
             coordination: phys::Guards::default().coordination,
+            damping_coordination: phys::Guards::default().damping_coordination,
             check_stability: true,
         }
     }
@@ -577,6 +581,7 @@ impl Scene {
                 max_overlap_fraction: self.guards.max_overlap_fraction,
                 energy_tolerance: self.guards.energy_tolerance,
                 coordination: i.coordination,
+                damping_coordination: i.damping_coordination,
                 check_stability: i.check_stability,
             },
         };
@@ -678,6 +683,12 @@ impl Scene {
                 format!("must be at least 1, got {}", i.coordination),
             ));
         }
+        if !(i.damping_coordination.is_finite() && i.damping_coordination >= 1.0) {
+            return Err(err(
+                "integrator.damping_coordination",
+                format!("must be at least 1, got {}", i.damping_coordination),
+            ));
+        }
         let pr = &self.protocol;
         positive("protocol.settle_threshold_g_d", pr.settle_threshold_g_d)?;
         positive("protocol.settle_max_s", pr.settle_max_s)?;
@@ -774,12 +785,17 @@ impl Scene {
         Ok(())
     }
 
-    /// Check the time step against the stability bounds (the error names `integrator.dt_s`).
+    /// Check the time step against the stability bounds (the error names `integrator.dt_s`) and
+    /// the contacts against the scene's fastest impact (`contact.stiffness_g_m_per_d`).
     pub fn check_stability(&self, file: &str) -> Result<phys::StabilityReport, SceneError> {
         let (model, protocol) = self.to_kernel();
         phys::stability::analyze(&model, &protocol).map_err(|r| SceneError {
             file: file.to_string(),
-            key: "integrator.dt_s".into(),
+            key: match r.kind {
+                phys::stability::RefusalKind::TimeStep => "integrator.dt_s",
+                phys::stability::RefusalKind::Impact => "contact.stiffness_g_m_per_d",
+            }
+            .into(),
             reason: r.to_string(),
         })
     }

@@ -77,11 +77,11 @@ pub fn run(path: &Path, set: &[String]) -> Result<()> {
         }
     };
     println!(
-        "contacts         (coordination {} for the stability bound)",
-        r.coordination
+        "contacts         (coordination {} for the combined bound, {} dashpots for the pure-damping bound)",
+        r.coordination, r.damping_coordination
     );
     println!(
-        "  {:<22} {:>12} {:>12} {:>12} {:>10} {:>8} {:>12} {:>8}",
+        "  {:<22} {:>12} {:>12} {:>12} {:>10} {:>8} {:>12} {:>8} {:>12}",
         "case",
         "w0 [1/s]",
         "gamma [1/s]",
@@ -89,11 +89,12 @@ pub fn run(path: &Path, set: &[String]) -> Result<()> {
         "t_c [ms]",
         "e_n",
         "max dt [s]",
-        "margin"
+        "margin",
+        "bound"
     );
     for c in &r.cases {
         println!(
-            "  {:<22} {:>12.5e} {:>12.5e} {:>12.5e} {:>10} {:>8.4} {:>12.4e} {:>8.3}",
+            "  {:<22} {:>12.5e} {:>12.5e} {:>12.5e} {:>10} {:>8.4} {:>12.4e} {:>8.3} {:>12}",
             c.name,
             c.omega0_per_s,
             c.damping_per_s,
@@ -102,7 +103,8 @@ pub fn run(path: &Path, set: &[String]) -> Result<()> {
                 .map_or("overdamped".to_string(), |t| format!("{:.4}", t * 1e3)),
             c.restitution,
             c.max_stable_dt_s,
-            c.max_stable_dt_s / r.dt_s
+            c.max_stable_dt_s / r.dt_s,
+            c.bound
         );
     }
     let cycles = protocol.transient_cycles + protocol.average_cycles;
@@ -118,6 +120,12 @@ pub fn run(path: &Path, set: &[String]) -> Result<()> {
     println!(
         "stability        largest stable dt {:.6e} s (limited by '{}'), margin {:.3}; scheme limits w dt <= {:.3}, gamma dt <= {:.3}",
         r.max_stable_dt_s, r.limiting_case, r.margin, r.scheme_max_w_dt, r.scheme_max_g_dt
+    );
+    let i = &r.impact;
+    println!(
+        "impact           belt {:.3} m/s, start drop {:.3} m/s: d_max squeezing d_min at {:.3} m/s overlaps ~{:.3} of d_min (guard {}; bears up to {:.3} m/s)",
+        i.belt_speed_m_s, i.drop_speed_m_s,
+        i.belt_speed_m_s.max(i.drop_speed_m_s), i.overlap, i.limit, i.max_speed_m_s
     );
     println!(
         "protocol         settle < {:.3e} m^2/s^2 (at most {} s), {} + {} cycles = {} steps shaking",
