@@ -1,6 +1,7 @@
 //! Every shipped scene parses, validates and passes the stability check; every scene of the
 //! bad corpus fails with the key and the reason written on its first line
-//! (`# expect: KEY: REASON`).
+//! (`# expect: KEY: REASON`). The stress scenes of `configs/stress/`, some of which are meant to
+//! be refused, have their own test with their own expectations (`tests/stress.rs`).
 
 use std::path::{Path, PathBuf};
 
@@ -31,8 +32,12 @@ fn load_and_check(p: &Path) -> Result<Scene, SceneError> {
     Ok(s)
 }
 
-/// Scene files of `configs/` (study files, which carry a `[study]` table, are not scenes).
+/// Scene files of `configs/` (study files, which carry a `[study]` table, are not scenes;
+/// `configs/stress/` is checked by `tests/stress.rs`).
 fn is_scene(p: &Path) -> bool {
+    if p.starts_with(root().join("configs/stress")) {
+        return false;
+    }
     let text = std::fs::read_to_string(p).expect("read");
     !text.lines().any(|l| l.trim() == "[study]")
 }
@@ -58,7 +63,9 @@ fn paper_configs_cover_figures_1_to_7() {
         "fig4b", "fig4c", "fig4d", "fig4e", "fig5a", "fig5b", "fig5c", "fig5d", "fig6", "fig7a",
         "fig7b", "fig7c",
     ] {
-        let p = root().join("configs/paper/scenes").join(format!("{fig}.toml"));
+        let p = root()
+            .join("configs/paper/scenes")
+            .join(format!("{fig}.toml"));
         let s = load_and_check(&p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.scene.name, fig);
     }
