@@ -286,7 +286,7 @@ fn check_scene(p: &Path) -> Result<String, String> {
         // Refused scenes did not run: no residual, overlap, V_x.
         let ran = |v: String, x: f64| if x.is_nan() { "-".to_string() } else { v };
         format!(
-            "| {name} | {outcome} | {:.3e} | {} | {:.3e} | {:.2} | {} | {} | {} | {} | {:.1e} | {:.1} |",
+            "| {name} | {outcome} | {:.3e} | {} | {:.3e} | {:.2} | {} | {} | {} | {} | {} | {} |",
             m.dt_s,
             m.steps_per_cycle,
             m.max_dt_s,
@@ -295,8 +295,8 @@ fn check_scene(p: &Path) -> Result<String, String> {
             ran(format!("{:.1e}", m.energy), m.energy),
             ran(format!("{:.3}", m.overlap), m.overlap),
             ran(format!("{:+.3e}", m.vx_m_s), m.vx_m_s),
-            m.steps as f64,
-            m.wall_s
+            ran(format!("{:.1e}", m.steps as f64), m.energy),
+            ran(format!("{:.1}", m.wall_s), m.energy)
         )
     };
     match &h.expect {
