@@ -32,8 +32,10 @@ def rows(res, point, obs):
 
 
 def vx(res, point):
-    r = rows(res, point, "vx")[0]
-    return r["mean"], r["sem"], r["n"]
+    r = rows(res, point, "vx")
+    if not r:
+        return float("nan"), float("nan"), 0
+    return r[0]["mean"], r[0]["sem"], r[0]["n"]
 
 
 def prof(res, point, obs):

@@ -23,8 +23,19 @@ fn cycles(plan: &Plan) -> (u64, u64) {
 #[test]
 fn every_figure_has_a_full_and_a_quick_study() {
     for fig in [
-        "fig1a", "fig1b", "fig1c", "fig2a", "fig2b", "fig2c", "fig3", "fig4", "fig5", "fig6",
+        "fig1a",
+        "fig1b",
+        "fig1b-friction",
+        "fig1c",
+        "fig2a",
+        "fig2b",
+        "fig2c",
+        "fig3",
+        "fig4",
+        "fig5",
+        "fig6",
         "fig7",
+        "choices",
     ] {
         let path = root().join("configs/paper").join(format!("{fig}.toml"));
         let full = Plan::load(&path, None).unwrap_or_else(|e| panic!("{e}"));
