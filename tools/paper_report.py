@@ -164,6 +164,9 @@ def profile_table(name, title, obs, zs=(0.5, 1.5, 2.5, 4.5, 6.5, 8.5, 9.5, 10.5,
         print("|---|---|---|---|---|")
         for p in pts:
             pr = prof(res, p, "rho")
+            if not pr:
+                print(f"| {label(plan, p)} | (no runs) | | | |")
+                continue
             peak = max(m for _, m, _ in pr)
             half = next((z for z, m, _ in pr if z > 1 and m < 0.5 * peak), float("nan"))
             first = pr[0]

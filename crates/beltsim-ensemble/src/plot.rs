@@ -304,11 +304,34 @@ pub fn write_png(
                 col,
             );
         }
-        // Legend.
-        let ly = (TOP + 12 + k * 16) as i64;
-        let lx = (W - RIGHT) as i64 - 20 - Canvas::text_width(&curve.label);
-        c.rect(lx - 22, ly + 2, lx - 8, ly + 6, col);
-        c.text(lx, ly, &curve.label, black);
+    }
+    // Legend, on a white box with a frame so that it never hides behind a curve.
+    if !curves.is_empty() {
+        let widest = curves
+            .iter()
+            .map(|k| Canvas::text_width(&k.label))
+            .max()
+            .unwrap_or(0);
+        let right = (W - RIGHT) as i64 - 8;
+        let left = right - widest - 40;
+        let top = TOP as i64 + 6;
+        let bottom = top + 8 + 16 * curves.len() as i64;
+        c.rect(left, top, right, bottom, [255, 255, 255]);
+        for (a, b, cc, d) in [
+            (left, top, right, top),
+            (left, bottom, right, bottom),
+            (left, top, left, bottom),
+            (right, top, right, bottom),
+        ] {
+            c.line(a as f64, b as f64, cc as f64, d as f64, [160, 160, 160], 1);
+        }
+        for (k, curve) in curves.iter().enumerate() {
+            let col = PALETTE[k % PALETTE.len()];
+            let ly = top + 6 + 16 * k as i64;
+            let lx = left + 32;
+            c.rect(lx - 24, ly + 2, lx - 8, ly + 6, col);
+            c.text(lx, ly, &curve.label, black);
+        }
     }
     c.text(LEFT as i64, 15, title, black);
     c.text(

@@ -36,6 +36,7 @@ fn every_figure_has_a_full_and_a_quick_study() {
         "fig6",
         "fig7",
         "choices",
+        "low-friction",
     ] {
         let path = root().join("configs/paper").join(format!("{fig}.toml"));
         let full = Plan::load(&path, None).unwrap_or_else(|e| panic!("{e}"));

@@ -800,6 +800,7 @@ pub fn run(args: &Args) -> Result<()> {
             });
             match ensemble(&model, &pe, scheme, f, paper_dt, eseeds, jobs) {
                 Ok((vx, sem, rho, rho_sem, wall)) => {
+                    let is_ref = scheme == Scheme::Gear6 && (f - 0.25).abs() < 1e-12;
                     let diff: Vec<f64> = rho.iter().zip(&eref.2).map(|(a, b)| a - b).collect();
                     let noise: Vec<f64> = rho_sem
                         .iter()
@@ -811,7 +812,7 @@ pub fn run(args: &Args) -> Result<()> {
                         scheme: scheme.name().into(),
                         dt_s: paper_dt * f,
                         steps_per_unit: 2000.0 / f,
-                        outcome: "ok".into(),
+                        outcome: if is_ref { "reference" } else { "ok" }.into(),
                         error: (vx - eref.0).abs(),
                         error2: l2(&diff) / l2(&eref.2),
                         noise: sem.hypot(eref.1),
