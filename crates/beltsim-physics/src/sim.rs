@@ -145,7 +145,7 @@ pub struct RunOutput {
 }
 
 /// A simulation: an immutable model and protocol, and one mutable state.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Simulation {
     model: Model,
     protocol: Protocol,

@@ -365,16 +365,17 @@ fn collision(scheme: Scheme, n: u64) -> Collision {
         wall_s: f64::NAN,
         outcome,
     };
+    let base = match Simulation::from_discs(m.clone(), p.clone(), &discs) {
+        Ok(s) => s,
+        Err(e) => return fail(format!("refused: {e}")),
+    };
+    // Stepping time only (the set-up, with its stability analysis, is a one-off cost): each
+    // repetition steps a fresh copy of the same start until 20 ms of stepping are timed.
     let mut reps = 0u32;
-    // Stepping time only (the set-up, with its stability analysis, is a one-off cost).
     let mut stepping = 0.0;
     let mut last = (f64::NAN, f64::NAN);
-    let total = Instant::now();
-    while reps < 3 || (stepping < 0.02 && total.elapsed().as_secs_f64() < 1.0) {
-        let mut sim = match Simulation::from_discs(m.clone(), p.clone(), &discs) {
-            Ok(s) => s,
-            Err(e) => return fail(format!("refused: {e}")),
-        };
+    while reps < 3 || stepping < 0.02 {
+        let mut sim = base.clone();
         let t = Instant::now();
         let r = sim.advance(3 * n);
         stepping += t.elapsed().as_secs_f64();

@@ -610,3 +610,50 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A figure study's pictures: Fig. 7's quick profile (an obstacle, trajectories) writes the
+/// V_x and profile plots and a snapshot and a trajectory picture per point; an axis with
+/// `panels` gets one profile picture per panel.
+#[test]
+fn figure_studies_write_their_pictures() {
+    let dir = tmp("pictures");
+    let out = dir.join("fig7");
+    let o = beltsim()
+        .arg("run")
+        .arg(root().join("configs/paper/fig7.toml"))
+        .args(["--profile", "quick", "--jobs", "2", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .expect("fig7");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "vx.png",
+        "profile_rho.png",
+        "profile_ux.png",
+        "snapshot_point_000.png",
+        "snapshot_point_001.png",
+        "trajectory_point_000.png",
+        "trajectory_point_001.png",
+    ] {
+        let bytes = std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{f} is not a PNG");
+    }
+    let s = study(&dir, "panels", &[20.0, 40.0], 1, 2);
+    let mut text = std::fs::read_to_string(&s).expect("read");
+    text = text.replace(
+        "values = [20.0, 40.0]",
+        "values = [20.0, 40.0]\npanels = [\"slow\", \"fast\"]",
+    );
+    std::fs::write(&s, text).expect("write");
+    let out = dir.join("panels-out");
+    run_study(&s, &out, 2);
+    for f in [
+        "profile_rho_slow.png",
+        "profile_rho_fast.png",
+        "profile_ux_fast.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert!(!out.join("profile_rho.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
