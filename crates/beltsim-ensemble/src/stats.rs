@@ -15,8 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::study::RunSpec;
 
-/// Format version of the run records.
-pub const RECORD_VERSION: u32 = 1;
+/// Format version of the run records: 2 since the energy ledger records the largest kinetic
+/// energy of the phase (version 1 records do not decode into it).
+pub const RECORD_VERSION: u32 = 2;
 
 /// What a worker persists.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -73,6 +74,15 @@ impl RunRecord {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
         };
+        // The version leads the record: a record of another format version is named as such
+        // instead of failing somewhere inside its fields.
+        let (version, _): (u32, usize) = bincode::serde::decode_from_slice(&bytes, config())
+            .with_context(|| format!("{}: not a run record", path.display()))?;
+        anyhow::ensure!(
+            version == RECORD_VERSION,
+            "{}: a run record of format version {version}; this beltsim reads version {RECORD_VERSION}",
+            path.display()
+        );
         let (r, _): (RunRecord, usize) = bincode::serde::decode_from_slice(&bytes, config())
             .with_context(|| format!("{}: not a run record", path.display()))?;
         anyhow::ensure!(
@@ -248,5 +258,32 @@ impl PointStats {
         } else {
             self.vx_within_var_sum.sqrt() / self.vx.n as f64
         }
+    }
+}
+
+#[cfg(test)]
+mod version_tests {
+    use super::*;
+
+    /// A record of an older format is refused by its version, with a message that says so.
+    #[test]
+    fn a_record_of_another_version_is_named_as_such() {
+        let dir = std::env::temp_dir().join(format!("beltsim-version-{}", std::process::id()));
+        let run = RunSpec {
+            id: 0,
+            point: 0,
+            seed: 1,
+        };
+        let path = record_path(&dir, 0);
+        std::fs::create_dir_all(path.parent().expect("parent")).expect("dir");
+        let mut bytes = bincode::serde::encode_to_vec(1u32, config()).expect("encode");
+        bytes.extend([0u8; 16]);
+        std::fs::write(&path, bytes).expect("write");
+        let e = RunRecord::load(&dir, &run).expect_err("old record");
+        assert!(
+            format!("{e:#}").contains("format version 1; this beltsim reads version 2"),
+            "{e:#}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
