@@ -35,26 +35,34 @@ use serde::Serialize;
 use crate::Failure;
 
 /// Options of `beltsim convergence`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, clap::Args)]
 pub struct Args {
-    /// Scene or study file (a study contributes its scene, its overrides and its first point).
+    /// Scene or study file (a study gives its scene, its overrides and its first point).
     pub path: PathBuf,
-    /// Extra overrides.
+    /// Override a scene key (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Output folder (default `out/convergence-<name>`).
+    /// Output folder (default: out/convergence-<name>).
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Seeds of the statistical part (default 8).
+    /// Seeds of the statistical part.
+    #[arg(long, default_value_t = 8)]
     pub seeds: u32,
-    /// Averaging window of the statistical part, in belt cycles (default 4x the scene's).
+    /// Averaging window of the statistical part in belt cycles (default: 4x the scene's).
+    #[arg(long)]
     pub cycles: Option<u64>,
-    /// Target standard error of V_x for the projection (m/s); default half the error that the
-    /// full window reaches with all seeds.
+    /// Target standard error of V_x for the projection (m/s; default: half the error that the
+    /// full window reaches with all seeds).
+    #[arg(long)]
     pub target_sem: Option<f64>,
-    /// Short everything (for tests): fewer seeds, cycles and rungs.
+    /// A short version (seconds), for smoke tests: fewer seeds, cycles and rungs.
+    #[arg(long)]
     pub quick: bool,
     /// Threads (default: the number of cores).
-    pub jobs: usize,
+    #[arg(long)]
+    pub jobs: Option<usize>,
     /// No progress output.
+    #[arg(long)]
     pub quiet: bool,
 }
 
@@ -543,7 +551,7 @@ pub fn run(args: &Args) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let (model, protocol) = scene.to_kernel();
     let period = model.belt.period_s();
-    let jobs = args.jobs.max(1);
+    let jobs = args.jobs.unwrap_or_else(crate::default_jobs).max(1);
     let seeds = if args.quick {
         args.seeds.min(4)
     } else {

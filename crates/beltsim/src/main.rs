@@ -131,34 +131,7 @@ enum Command {
     },
     /// Error against run time: statistical error of V_x and the profiles against the window and
     /// the seeds, and the integration error of Gear 5, Gear 6 and Verlet against dt and wall time.
-    Convergence {
-        /// Scene or study file (a study gives its scene and its first point).
-        path: PathBuf,
-        /// Override a scene key (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Output folder (default: out/convergence-<name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Seeds of the statistical part.
-        #[arg(long, default_value_t = 8)]
-        seeds: u32,
-        /// Averaging window of the statistical part in belt cycles (default: 4x the scene's).
-        #[arg(long)]
-        cycles: Option<u64>,
-        /// Target standard error of V_x for the projection (m/s; default: half the error reached).
-        #[arg(long)]
-        target_sem: Option<f64>,
-        /// A short version (seconds), for smoke tests.
-        #[arg(long)]
-        quick: bool,
-        /// Threads (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Convergence(convergence::Args),
     /// Measure the kernel's speed in particle-steps per second (single thread).
     Bench {
         /// Print a JSON array instead of a table.
@@ -222,9 +195,7 @@ fn main() -> ExitCode {
             let args = beltsim_ensemble::coordinator::RunArgs {
                 study,
                 resume,
-                jobs: jobs.unwrap_or_else(|| {
-                    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-                }),
+                jobs: jobs.unwrap_or_else(default_jobs),
                 out,
                 connect,
                 profile,
@@ -280,29 +251,7 @@ fn main() -> ExitCode {
             quiet,
             share,
         }),
-        Command::Convergence {
-            path,
-            set,
-            out,
-            seeds,
-            cycles,
-            target_sem,
-            quick,
-            jobs,
-            quiet,
-        } => convergence::run(&convergence::Args {
-            path,
-            set,
-            out,
-            seeds,
-            cycles,
-            target_sem,
-            quick,
-            jobs: jobs.unwrap_or_else(|| {
-                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-            }),
-            quiet,
-        }),
+        Command::Convergence(args) => convergence::run(&args),
         Command::Bench {
             json,
             quick,
@@ -324,6 +273,11 @@ fn main() -> ExitCode {
             ExitCode::from(exit_code(&e))
         }
     }
+}
+
+/// Default number of concurrent workers or threads: the number of cores.
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
 }
 
 /// Typed failures that decide the exit code.
