@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use beltsim_physics::RunOutput;
+use beltsim_physics::{Block, RunOutput};
 use beltsim_stats::{blocking, Running};
 use serde::{Deserialize, Serialize};
 
@@ -95,10 +95,14 @@ impl RunRecord {
         Ok(Some(r))
     }
 
+    /// The averaging window's totals (its blocks summed).
+    pub fn window(&self) -> Block {
+        Block::total(&self.output.blocks)
+    }
+
     /// The run's mean V_x (m/s) over the averaging window.
     pub fn vx_mean(&self) -> f64 {
-        let s: u64 = self.output.blocks.iter().map(|b| b.samples).sum();
-        self.output.blocks.iter().map(|b| b.vx_sum_m_s).sum::<f64>() / s.max(1) as f64
+        self.window().vx_mean_m_s()
     }
 
     /// Standard error of the run's V_x from the blocking analysis of its samples (m/s).
@@ -113,30 +117,21 @@ impl RunRecord {
 
     /// Samples of the averaging window.
     pub fn samples(&self) -> u64 {
-        self.output.blocks.iter().map(|b| b.samples).sum()
+        self.window().samples
     }
 
     /// rho per bin (1/`<d>`^2) over the whole window.
     pub fn rho(&self) -> Vec<f64> {
         let area =
             (self.width_m / self.mean_diameter_m) * (self.bin_width_m / self.mean_diameter_m);
-        let bins = self.output.blocks.first().map_or(0, |b| b.count.len());
-        let s = self.samples().max(1) as f64;
-        (0..bins)
-            .map(|k| self.output.blocks.iter().map(|b| b.count[k]).sum::<f64>() / (s * area))
-            .collect()
+        let w = self.window();
+        let s = w.samples.max(1) as f64;
+        w.count.iter().map(|c| c / (s * area)).collect()
     }
 
     /// u_x per bin (m/s); `None` where no disc was seen.
     pub fn ux(&self) -> Vec<Option<f64>> {
-        let bins = self.output.blocks.first().map_or(0, |b| b.count.len());
-        (0..bins)
-            .map(|k| {
-                let c: f64 = self.output.blocks.iter().map(|b| b.count[k]).sum();
-                let v: f64 = self.output.blocks.iter().map(|b| b.vx_bin_sum_m_s[k]).sum();
-                (c > 0.0).then(|| v / c)
-            })
-            .collect()
+        self.window().ux_m_s()
     }
 }
 

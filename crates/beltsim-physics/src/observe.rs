@@ -56,6 +56,32 @@ impl Block {
         }
     }
 
+    /// Consecutive blocks summed into one, in order (a window's totals; `max_overlap` is the
+    /// largest). Empty input gives an empty block of no bins.
+    pub fn total(blocks: &[Block]) -> Block {
+        let bins = blocks.first().map_or(0, |b| b.count.len());
+        let mut t = Block::new(blocks.first().map_or(0, |b| b.first_cycle), bins);
+        for b in blocks {
+            t.cycles += b.cycles;
+            t.samples += b.samples;
+            t.vx_sum_m_s += b.vx_sum_m_s;
+            for (acc, v) in t.count.iter_mut().zip(&b.count) {
+                *acc += v;
+            }
+            for (acc, v) in t.vx_bin_sum_m_s.iter_mut().zip(&b.vx_bin_sum_m_s) {
+                *acc += v;
+            }
+            t.below += b.below;
+            t.above += b.above;
+            t.kinetic_sum += b.kinetic_sum;
+            t.max_overlap = t.max_overlap.max(b.max_overlap);
+            t.belt_work += b.belt_work;
+            t.dissipated += b.dissipated;
+            t.airborne_samples += b.airborne_samples;
+        }
+        t
+    }
+
     /// Mean V_x over the block (m/s).
     pub fn vx_mean_m_s(&self) -> f64 {
         self.vx_sum_m_s / self.samples.max(1) as f64

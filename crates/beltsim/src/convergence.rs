@@ -26,10 +26,11 @@ use beltsim_ensemble::recorder::Recorder;
 use beltsim_ensemble::results::write_atomic;
 use beltsim_ensemble::study::Plan;
 use beltsim_physics::{
-    DiscInit, Model, Protocol, RunOutput, Scheme, SetupError, Simulation, TimeStep, WallMass,
+    Block, DiscInit, Model, Protocol, RunOutput, Scheme, SetupError, Simulation, TimeStep, WallMass,
 };
 use beltsim_scene::Scene;
 use beltsim_stats::{blocking, Running};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::Failure;
@@ -90,29 +91,6 @@ fn load_scene(args: &Args) -> Result<(Scene, String)> {
     }
 }
 
-/// Run `f(k)` for k in 0..n on `jobs` threads; results in order.
-fn parallel<T: Send>(n: usize, jobs: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<(usize, T)>> = Mutex::new(Vec::with_capacity(n));
-    std::thread::scope(|s| {
-        for _ in 0..jobs.clamp(1, n.max(1)) {
-            s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                if k >= n {
-                    break;
-                }
-                let v = f(k);
-                if let Ok(mut o) = out.lock() {
-                    o.push((k, v));
-                }
-            });
-        }
-    });
-    let mut v = out.into_inner().unwrap_or_default();
-    v.sort_by_key(|(k, _)| *k);
-    v.into_iter().map(|(_, t)| t).collect()
-}
-
 struct Timed {
     out: RunOutput,
     wall_s: f64,
@@ -132,29 +110,15 @@ fn run_seed(model: &Model, protocol: &Protocol, seed: u64) -> Result<Timed> {
     })
 }
 
-/// V_x of a run over its first `cycles` blocks (blocks of one cycle).
-fn vx_first(o: &RunOutput, blocks: usize) -> f64 {
-    let b = &o.blocks[..blocks.min(o.blocks.len())];
-    let s: u64 = b.iter().map(|x| x.samples).sum();
-    b.iter().map(|x| x.vx_sum_m_s).sum::<f64>() / s.max(1) as f64
+/// The totals of a run's first `blocks` blocks (blocks of one cycle).
+fn first_blocks(o: &RunOutput, blocks: usize) -> Block {
+    Block::total(&o.blocks[..blocks.min(o.blocks.len())])
 }
 
-/// rho per bin (counts per sample) and u_x per bin over the first `blocks` blocks.
-fn profile_first(o: &RunOutput, blocks: usize) -> (Vec<f64>, Vec<Option<f64>>) {
-    let b = &o.blocks[..blocks.min(o.blocks.len())];
-    let bins = b.first().map_or(0, |x| x.count.len());
-    let s = b.iter().map(|x| x.samples).sum::<u64>().max(1) as f64;
-    let rho = (0..bins)
-        .map(|k| b.iter().map(|x| x.count[k]).sum::<f64>() / s)
-        .collect();
-    let ux = (0..bins)
-        .map(|k| {
-            let c: f64 = b.iter().map(|x| x.count[k]).sum();
-            let v: f64 = b.iter().map(|x| x.vx_bin_sum_m_s[k]).sum();
-            (c > 0.0).then(|| v / c)
-        })
-        .collect();
-    (rho, ux)
+/// rho per bin (counts per sample) and u_x per bin of a window's totals.
+fn profile(w: &Block) -> (Vec<f64>, Vec<Option<f64>>) {
+    let s = w.samples.max(1) as f64;
+    (w.count.iter().map(|c| c / s).collect(), w.ux_m_s())
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -194,7 +158,10 @@ struct StatRow {
 fn stat_row(runs: &[Timed], n: usize, cycles: u64, period: f64) -> StatRow {
     let runs = &runs[..n.min(runs.len())];
     let blocks = cycles as usize;
-    let vx: Vec<f64> = runs.iter().map(|r| vx_first(&r.out, blocks)).collect();
+    let vx: Vec<f64> = runs
+        .iter()
+        .map(|r| first_blocks(&r.out, blocks).vx_mean_m_s())
+        .collect();
     let across = Running::of(&vx);
     let within: f64 = runs
         .iter()
@@ -210,7 +177,10 @@ fn stat_row(runs: &[Timed], n: usize, cycles: u64, period: f64) -> StatRow {
         .sum::<f64>()
         .sqrt()
         / runs.len().max(1) as f64;
-    let profiles: Vec<_> = runs.iter().map(|r| profile_first(&r.out, blocks)).collect();
+    let profiles: Vec<_> = runs
+        .iter()
+        .map(|r| profile(&first_blocks(&r.out, blocks)))
+        .collect();
     let bins = profiles.first().map_or(0, |p| p.0.len());
     let mut rho_rel = Vec::new();
     let mut ux_sem = Vec::new();
@@ -454,7 +424,7 @@ fn ensemble(
     factor: f64,
     paper_dt: f64,
     seeds: u32,
-    jobs: usize,
+    pool: &rayon::ThreadPool,
 ) -> std::result::Result<(f64, f64, Vec<f64>, Vec<f64>, f64), String> {
     let mut p = protocol.clone();
     p.scheme = scheme;
@@ -462,8 +432,11 @@ fn ensemble(
     if let Err(e) = Simulation::new(model.clone(), p.clone()) {
         return Err(format!("refused: {e}"));
     }
-    let runs = parallel(seeds as usize, jobs, |k| {
-        run_seed(model, &p, k as u64 + 1).map_err(|e| e.to_string())
+    let runs: Vec<_> = pool.install(|| {
+        (0..u64::from(seeds))
+            .into_par_iter()
+            .map(|k| run_seed(model, &p, k + 1).map_err(|e| e.to_string()))
+            .collect()
     });
     let mut wall = 0.0;
     let mut vx = Running::default();
@@ -471,8 +444,9 @@ fn ensemble(
     for r in runs {
         let r = r.map_err(|e| format!("aborted: {e}"))?;
         wall += r.wall_s;
-        vx.push(vx_first(&r.out, usize::MAX));
-        let (rh, _) = profile_first(&r.out, usize::MAX);
+        let window = first_blocks(&r.out, usize::MAX);
+        vx.push(window.vx_mean_m_s());
+        let (rh, _) = profile(&window);
         if rho.len() < rh.len() {
             rho.resize(rh.len(), Running::default());
         }
@@ -552,6 +526,10 @@ pub fn run(args: &Args) -> Result<()> {
     let (model, protocol) = scene.to_kernel();
     let period = model.belt.period_s();
     let jobs = args.jobs.unwrap_or_else(crate::default_jobs).max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .context("cannot start the worker threads")?;
     let seeds = if args.quick {
         args.seeds.min(4)
     } else {
@@ -584,16 +562,19 @@ pub fn run(args: &Args) -> Result<()> {
     );
     let done = AtomicUsize::new(0);
     let bar_m = Mutex::new(&mut bar);
-    let runs: Vec<Timed> = parallel(seeds as usize, jobs, |k| {
-        let r = run_seed(&model, &p, protocol.seed + k as u64);
-        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-        if let Ok(mut b) = bar_m.lock() {
-            b.update(d as f64 / seeds as f64, &format!("{d}/{seeds} runs"));
-        }
-        r
-    })
-    .into_iter()
-    .collect::<Result<_>>()?;
+    let runs: Vec<Timed> = pool.install(|| {
+        (0..u64::from(seeds))
+            .into_par_iter()
+            .map(|k| {
+                let r = run_seed(&model, &p, protocol.seed + k);
+                let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if let Ok(mut b) = bar_m.lock() {
+                    b.update(d as f64 / seeds as f64, &format!("{d}/{seeds} runs"));
+                }
+                r
+            })
+            .collect::<Result<_>>()
+    })?;
     bar.finish();
     let mut windows: Vec<u64> = std::iter::successors(Some(1u64), |w| Some(w * 2))
         .take_while(|w| *w < cycles)
@@ -768,7 +749,7 @@ pub fn run(args: &Args) -> Result<()> {
     pe.recording.trajectory_every_steps = None;
     pe.recording.snapshots = 0;
     let eseeds = if args.quick { 2 } else { 4 };
-    let eref = ensemble(&model, &pe, Scheme::Gear6, 0.25, paper_dt, eseeds, jobs)
+    let eref = ensemble(&model, &pe, Scheme::Gear6, 0.25, paper_dt, eseeds, &pool)
         .map_err(|e| anyhow!("belt ensemble reference: {e}"))?;
     let mut belt = Vec::new();
     let total = schemes().len() * factors.len();
@@ -807,7 +788,7 @@ pub fn run(args: &Args) -> Result<()> {
                 measure2: String::new(),
                 wall_s: wall,
             });
-            match ensemble(&model, &pe, scheme, f, paper_dt, eseeds, jobs) {
+            match ensemble(&model, &pe, scheme, f, paper_dt, eseeds, &pool) {
                 Ok((vx, sem, rho, rho_sem, wall)) => {
                     let is_ref = scheme == Scheme::Gear6 && (f - 0.25).abs() < 1e-12;
                     let diff: Vec<f64> = rho.iter().zip(&eref.2).map(|(a, b)| a - b).collect();

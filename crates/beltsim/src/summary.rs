@@ -95,8 +95,9 @@ pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary
     let series = &out.series.vx_m_s[out.series.first_averaged..];
     let vb = blocking(series);
     let block_means: Vec<f64> = out.blocks.iter().map(|b| b.vx_mean_m_s()).collect();
-    let samples: u64 = out.blocks.iter().map(|b| b.samples).sum();
-    let mean = out.blocks.iter().map(|b| b.vx_sum_m_s).sum::<f64>() / samples.max(1) as f64;
+    let window = beltsim_physics::Block::total(&out.blocks);
+    let samples = window.samples;
+    let mean = window.vx_mean_m_s();
     let dt_sample = out
         .series
         .time_s
@@ -134,7 +135,7 @@ pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary
             .iter()
             .map(|b| b.count[k] / (b.samples.max(1) as f64 * area_d2))
             .collect();
-        let total_count: f64 = out.blocks.iter().map(|b| b.count[k]).sum();
+        let total_count = window.count[k];
         profiles
             .rho_per_d2
             .push(total_count / (samples.max(1) as f64 * area_d2));
@@ -145,10 +146,9 @@ pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary
             .filter(|b| b.count[k] > 0.0)
             .map(|b| b.vx_bin_sum_m_s[k] / b.count[k])
             .collect();
-        let vsum: f64 = out.blocks.iter().map(|b| b.vx_bin_sum_m_s[k]).sum();
         profiles
             .ux_m_s
-            .push((total_count > 0.0).then(|| vsum / total_count));
+            .push((total_count > 0.0).then(|| window.vx_bin_sum_m_s[k] / total_count));
         profiles.ux_sem_m_s.push(
             (ux_blocks.len() >= 2)
                 .then(|| sem_of(&ux_blocks))
@@ -156,23 +156,18 @@ pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary
         );
     }
 
-    let cycles: u64 = out.blocks.iter().map(|b| b.cycles).sum();
-    let window_s = cycles as f64 * model.belt.period_s();
+    let window_s = window.cycles as f64 * model.belt.period_s();
     let n = model.count as f64;
     let disc_samples = samples as f64 * n;
     let diagnostics = Diagnostics {
         max_overlap_fraction: out.max_overlap,
         energy_residual_worst: out.energy.worst_relative,
-        belt_power: out.blocks.iter().map(|b| b.belt_work).sum::<f64>() / window_s,
-        dissipated_power: out.blocks.iter().map(|b| b.dissipated).sum::<f64>() / window_s,
-        kinetic_per_disc: out.blocks.iter().map(|b| b.kinetic_sum).sum::<f64>()
-            / (samples.max(1) as f64 * n),
-        airborne_fraction: out.blocks.iter().map(|b| b.airborne_samples).sum::<u64>() as f64
-            / samples.max(1) as f64,
-        below_belt_fraction: out.blocks.iter().map(|b| b.below).sum::<u64>() as f64
-            / disc_samples.max(1.0),
-        above_profile_fraction: out.blocks.iter().map(|b| b.above).sum::<u64>() as f64
-            / disc_samples.max(1.0),
+        belt_power: window.belt_work / window_s,
+        dissipated_power: window.dissipated / window_s,
+        kinetic_per_disc: window.kinetic_sum / (samples.max(1) as f64 * n),
+        airborne_fraction: window.airborne_samples as f64 / samples.max(1) as f64,
+        below_belt_fraction: window.below as f64 / disc_samples.max(1.0),
+        above_profile_fraction: window.above as f64 / disc_samples.max(1.0),
         list_builds: out.list_builds,
         steps: out.steps,
     };
