@@ -433,14 +433,17 @@ impl Simulation {
     /// Total energy: kinetic + gravitational (from z = 0) + elastic of the last force
     /// evaluation (`<m> m^2/s^2`).
     pub fn total_energy(&self) -> f64 {
+        self.kinetic_energy() + self.gravitational_energy() + self.last.elastic
+    }
+
+    /// Gravitational energy from z = 0 (`<m> m^2/s^2`).
+    fn gravitational_energy(&self) -> f64 {
         let g = self.model.gravity_m_s2;
-        let pot: f64 = self
-            .mass
+        self.mass
             .iter()
             .zip(&self.zs.r[0])
             .map(|(m, z)| m * g * z)
-            .sum();
-        self.kinetic_energy() + pot + self.last.elastic
+            .sum()
     }
 
     fn mean_sq_velocity(&self) -> f64 {
@@ -694,7 +697,7 @@ impl Simulation {
             }
         }
         let ke = self.kinetic_energy();
-        let e = self.total_energy();
+        let e = ke + self.gravitational_energy() + self.last.elastic;
         self.ledger.kinetic_max = self.ledger.kinetic_max.max(ke);
         let l = &self.ledger;
         let residual = e - l.e0 - l.work + l.dissipated;
