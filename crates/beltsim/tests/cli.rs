@@ -1,16 +1,11 @@
 //! The command line end to end: `check`, `run-one` (files written), refusals and aborts (exit
 //! codes, nothing written), `bench --json`.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
 
-fn beltsim() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_beltsim"))
-}
+use common::{beltsim, root};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("beltsim-cli-{}-{name}", std::process::id()));
@@ -173,7 +168,7 @@ fn bench_json_has_the_fields() {
 fn convergence_writes_tables_and_errors_fall_with_dt() {
     let out = std::env::temp_dir().join(format!("beltsim-conv-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let o = Command::new(env!("CARGO_BIN_EXE_beltsim"))
+    let o = beltsim()
         .arg("convergence")
         .arg(root().join("configs/paper/scenes/default.toml"))
         .args(["--quick", "--quiet", "--out"])

@@ -4,38 +4,17 @@
 //! `tools/slurm_test.sh` runs the same through a real Slurm.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+
+use common::{results_json, study};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("beltsim-shares-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("tmp dir");
-    d
-}
-
-/// A study file in `dir`: `freqs` x `seeds`, short runs of `cycles` averaged cycles.
-fn study(dir: &Path, name: &str, freqs: &[f64], seeds: u32, cycles: u64) -> PathBuf {
-    let scene = root().join("configs/paper/scenes/default.toml");
-    let values: Vec<String> = freqs.iter().map(|f| format!("{f:.1}")).collect();
-    let text = format!(
-        "[study]\nname = \"{name}\"\nscene = \"{}\"\nseeds = {seeds}\nretries = 2\n\
-         set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles={cycles}\", \
-         \"protocol.settle_max_s=0.3\", \"output.bin_count=15\"]\n\n\
-         [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [{}]\n",
-        scene.display(),
-        values.join(", ")
-    );
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).expect("write study");
-    p
+    common::tmp("shares", name)
 }
 
 fn beltsim(args: &[&str], paths: &[&Path]) -> std::process::Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_beltsim"));
+    let mut c = common::beltsim();
     c.args(args);
     for p in paths {
         c.arg(p);
@@ -51,11 +30,6 @@ fn ok(o: std::process::Output) -> std::process::Output {
         String::from_utf8_lossy(&o.stderr)
     );
     o
-}
-
-fn results_json(out: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(out.join("results.json")).expect("results.json");
-    serde_json::from_str(&text).expect("json")
 }
 
 /// The runs' rows without their wall times (which differ between two runs of a seed).

@@ -13,36 +13,12 @@ use beltsim_physics::{RunOutput, Simulation};
 use beltsim_scene::Scene;
 use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSION};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+
+use common::{beltsim, results_json, root, study};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("beltsim-study-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("tmp dir");
-    d
-}
-
-/// A study file in `dir`: `points` frequencies x `seeds`, short runs of `cycles` cycles.
-fn study(dir: &Path, name: &str, freqs: &[f64], seeds: u32, cycles: u64) -> PathBuf {
-    let scene = root().join("configs/paper/scenes/default.toml");
-    let values: Vec<String> = freqs.iter().map(|f| format!("{f:.1}")).collect();
-    let text = format!(
-        "[study]\nname = \"{name}\"\nscene = \"{}\"\nseeds = {seeds}\nretries = 2\n\
-         set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles={cycles}\", \
-         \"protocol.settle_max_s=0.3\", \"output.bin_count=15\"]\n\n\
-         [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [{}]\n",
-        scene.display(),
-        values.join(", ")
-    );
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, text).expect("write study");
-    p
-}
-
-fn beltsim() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_beltsim"))
+    common::tmp("study", name)
 }
 
 fn run_study(study: &Path, out: &Path, jobs: usize) -> std::process::Output {
@@ -60,11 +36,6 @@ fn run_study(study: &Path, out: &Path, jobs: usize) -> std::process::Output {
         String::from_utf8_lossy(&o.stderr)
     );
     o
-}
-
-fn results_json(out: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(out.join("results.json")).expect("results.json");
-    serde_json::from_str(&text).expect("json")
 }
 
 /// The same run, directly in this process.
