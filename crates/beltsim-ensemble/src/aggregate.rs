@@ -131,9 +131,7 @@ pub fn load_partials(dir: &Path, plan: &Plan) -> Result<Vec<Partial>> {
             );
         }
         let ids = p
-            .runs
-            .iter()
-            .copied()
+            .runs()
             .chain(p.failed.iter().copied())
             .chain(p.missing.iter().copied());
         for id in ids {
@@ -218,14 +216,12 @@ pub fn aggregate(dir: &Path) -> Result<Aggregated> {
     // Merge in task order.
     let mut merged = vec![PointStats::default(); plan.points.len()];
     let mut contributions: Vec<&Contribution> = Vec::new();
-    let mut covered: Vec<u32> = Vec::new();
     let mut failed: Vec<u32> = Vec::new();
     let mut telemetry: Option<Counters> = None;
     for p in &partials {
         for (s, q) in merged.iter_mut().zip(&p.stats) {
             *s = s.merge(q);
         }
-        covered.extend(&p.runs);
         contributions.extend(&p.contributions);
         failed.extend(&p.failed);
         if let Some(c) = &p.telemetry {
@@ -235,17 +231,10 @@ pub fn aggregate(dir: &Path) -> Result<Aggregated> {
             });
         }
     }
-    covered.sort_unstable();
     failed.sort_unstable();
     // The statistics: every run's contribution in run order, the arithmetic of a local study.
     contributions.sort_by_key(|c| c.run);
-    if contributions
-        .iter()
-        .map(|c| c.run)
-        .ne(covered.iter().copied())
-    {
-        bail!("the partial aggregates' contributions do not match the runs they cover");
-    }
+    let covered: std::collections::HashSet<u32> = contributions.iter().map(|c| c.run).collect();
     let mut stats = vec![PointStats::default(); plan.points.len()];
     for c in &contributions {
         let point = plan.runs[c.run as usize].point;
@@ -260,8 +249,8 @@ pub fn aggregate(dir: &Path) -> Result<Aggregated> {
     }
     // Cross-check with the records: every covered run has its record, and the statistics
     // recomputed from them in run order agree with the merged ones.
-    let set: std::collections::HashSet<u32> = covered.iter().copied().collect();
-    let (from_records, runs, lost) = results::collect_runs(&plan, dir, |r| set.contains(&r.id))?;
+    let (from_records, runs, lost) =
+        results::collect_runs(&plan, dir, |r| covered.contains(&r.id))?;
     if !lost.is_empty() {
         bail!(
             "runs {lost:?} are covered by a partial aggregate but have no record in {}: records were removed after their task ended; rerun the tasks with `beltsim run --resume {} --launcher slurm`",

@@ -23,8 +23,9 @@ use crate::results::{self, write_atomic, Results};
 use crate::stats::{Contribution, PointStats, RunRecord};
 use crate::study::Plan;
 
-/// Format version of the partial aggregates.
-pub const PARTIAL_VERSION: u32 = 1;
+/// Format version of the partial aggregates (2: the runs covered are those of the
+/// contributions, no longer a list of their own).
+pub const PARTIAL_VERSION: u32 = 2;
 
 /// Folder of the partial aggregates and the per-task recordings, in a study's output folder.
 pub const PARTIALS_DIR: &str = "partials";
@@ -114,9 +115,7 @@ pub struct Partial {
     pub share: Share,
     /// Statistics per point (every point of the plan; empty where the share has no run).
     pub stats: Vec<PointStats>,
-    /// The share's runs with a record (those the statistics cover), in run order.
-    pub runs: Vec<u32>,
-    /// What each of these runs adds to its point's statistics, in run order: replayed in run
+    /// What each of the share's runs with a record adds to its point's statistics, in run order: replayed in run
     /// order over all partials, they give the statistics a local study computes, bit for bit.
     pub contributions: Vec<Contribution>,
     /// The share's runs that failed after their retries.
@@ -166,7 +165,6 @@ impl Partial {
             plan_digest: plan_digest(dir)?,
             share,
             stats,
-            runs: contributions.iter().map(|c| c.run).collect(),
             contributions,
             failed,
             missing,
@@ -200,10 +198,16 @@ impl Partial {
         Ok(p)
     }
 
+    /// The share's runs with a record (those the statistics cover), in run order.
+    pub fn runs(&self) -> impl Iterator<Item = u32> + '_ {
+        self.contributions.iter().map(|c| c.run)
+    }
+
     /// The share's own results (its rows only), as a local study reports them; the per-run rows
     /// are read from the records in `dir`.
     pub fn to_results(&self, plan: &Plan, dir: &Path) -> Result<Results> {
-        let (_, runs, _) = results::collect_runs(plan, dir, |r| self.runs.contains(&r.id))?;
+        let covered: std::collections::HashSet<u32> = self.runs().collect();
+        let (_, runs, _) = results::collect_runs(plan, dir, |r| covered.contains(&r.id))?;
         Ok(Results {
             study: plan.name.clone(),
             axes: plan.axes.clone(),
