@@ -483,6 +483,8 @@ struct Adaptive {
     goal: Vec<u32>,
     outstanding: Vec<u32>,
     reason: Vec<Option<String>>,
+    /// The statistics and core-seconds of each point's last decision, reused by the report.
+    decided: Vec<Option<(crate::stats::PointStats, f64)>>,
 }
 
 impl Adaptive {
@@ -498,7 +500,14 @@ impl Adaptive {
             goal: vec![start; plan.points.len()],
             outstanding: vec![0; plan.points.len()],
             reason: vec![None; plan.points.len()],
+            decided: vec![None; plan.points.len()],
         }
+    }
+
+    /// The runs of point `p` (run ids are point-major: `p * per_point + k`).
+    fn runs_of<'a>(&self, plan: &'a Plan, p: usize) -> &'a [crate::study::RunSpec] {
+        let per = self.per_point as usize;
+        &plan.runs[p * per..(p + 1) * per]
     }
 
     fn scheduled(&self, plan: &Plan, run: u32) -> bool {
@@ -509,7 +518,7 @@ impl Adaptive {
     fn stats(&self, dir: &Path, plan: &Plan, p: usize) -> (crate::stats::PointStats, f64) {
         let mut s = crate::stats::PointStats::default();
         let mut core = 0.0;
-        for r in plan.runs.iter().filter(|r| r.point as usize == p) {
+        for r in self.runs_of(plan, p) {
             if let Ok(Some(rec)) = RunRecord::load(dir, r) {
                 core += rec.wall_time_s;
                 s.add(&rec);
@@ -544,8 +553,10 @@ impl Adaptive {
             return Vec::new();
         };
         loop {
-            let (s, _) = self.stats(dir, plan, p);
-            if Self::met(plan, &s) {
+            let (s, core) = self.stats(dir, plan, p);
+            let met = Self::met(plan, &s);
+            self.decided[p] = Some((s, core));
+            if met {
                 self.reason[p] = Some("target met".into());
                 return Vec::new();
             }
@@ -559,13 +570,10 @@ impl Adaptive {
                 self.reason[p] = Some("budget".into());
                 return Vec::new();
             }
-            let from = self.goal[p];
-            self.goal[p] = (2 * from).min(self.per_point);
-            let new: Vec<u32> = plan
-                .runs
+            let from = self.goal[p] as usize;
+            self.goal[p] = (2 * self.goal[p]).min(self.per_point);
+            let new: Vec<u32> = self.runs_of(plan, p)[from..self.goal[p] as usize]
                 .iter()
-                .filter(|r| r.point as usize == p)
-                .filter(|r| (from..self.goal[p]).contains(&(r.id % self.per_point)))
                 .filter(|r| !matches!(RunRecord::load(dir, r), Ok(Some(_))))
                 .map(|r| r.id)
                 .collect();
@@ -593,7 +601,11 @@ impl Adaptive {
         let mut core_s = 0.0;
         let mut runs_done = 0;
         for p in 0..plan.points.len() {
-            let (s, core) = self.stats(dir, plan, p);
+            // A decided point's records have not changed since its decision.
+            let (s, core) = match (&self.reason[p], &self.decided[p]) {
+                (Some(_), Some(d)) => d.clone(),
+                _ => self.stats(dir, plan, p),
+            };
             core_s += core;
             runs_done += s.vx.n as u32;
             points.push(AdaptivePoint {
