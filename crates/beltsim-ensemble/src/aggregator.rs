@@ -26,21 +26,27 @@ use crate::stats::{PointStats, RunRecord};
 use crate::study::Plan;
 
 /// Arguments.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, clap::Args)]
 pub struct AggregatorArgs {
     /// Study output folder.
+    #[arg(long)]
     pub dir: PathBuf,
     /// Telemetry prefix.
+    #[arg(long)]
     pub prefix: String,
     /// Study tag.
+    #[arg(long)]
     pub tag: u64,
     /// Rerun viewer to stream to.
+    #[arg(long)]
     pub connect: Option<String>,
     /// No terminal progress.
+    #[arg(long)]
     pub quiet: bool,
     /// The share of the runs this aggregator covers (a Slurm array task): it records to the
     /// share's `partials/task-NNNN.rrd` and writes the share's partial aggregate instead of the
     /// results. `None`: the whole study.
+    #[arg(long, value_parser = Share::parse)]
     pub share: Option<Share>,
 }
 

@@ -18,17 +18,22 @@ use crate::stats::{record_path, RunRecord, RECORD_VERSION};
 pub const EXIT_ABORTED: i32 = 3;
 
 /// What the coordinator tells a worker.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, clap::Args)]
 pub struct WorkerArgs {
     /// Study output folder.
+    #[arg(long)]
     pub dir: PathBuf,
     /// Run id.
+    #[arg(long)]
     pub run: u32,
     /// Attempt.
+    #[arg(long, default_value_t = 0)]
     pub attempt: u32,
     /// Telemetry prefix (none: run silently).
+    #[arg(long)]
     pub prefix: Option<String>,
     /// Study tag.
+    #[arg(long, default_value_t = 0)]
     pub tag: u64,
 }
 

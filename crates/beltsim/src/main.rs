@@ -101,34 +101,10 @@ enum Command {
     },
     /// One run of a study (started by the coordinator).
     #[command(hide = true)]
-    Worker {
-        #[arg(long)]
-        dir: PathBuf,
-        #[arg(long)]
-        run: u32,
-        #[arg(long, default_value_t = 0)]
-        attempt: u32,
-        #[arg(long)]
-        prefix: Option<String>,
-        #[arg(long, default_value_t = 0)]
-        tag: u64,
-    },
+    Worker(beltsim_ensemble::worker::WorkerArgs),
     /// The aggregator of a study (started by the coordinator).
     #[command(hide = true)]
-    Aggregator {
-        #[arg(long)]
-        dir: PathBuf,
-        #[arg(long)]
-        prefix: String,
-        #[arg(long)]
-        tag: u64,
-        #[arg(long)]
-        connect: Option<String>,
-        #[arg(long)]
-        quiet: bool,
-        #[arg(long, value_parser = parse_share)]
-        share: Option<beltsim_ensemble::partial::Share>,
-    },
+    Aggregator(beltsim_ensemble::aggregator::AggregatorArgs),
     /// Error against run time: statistical error of V_x and the profiles against the window and
     /// the seeds, and the integration error of Gear 5, Gear 6 and Verlet against dt and wall time.
     Convergence(convergence::Args),
@@ -216,41 +192,12 @@ fn main() -> ExitCode {
             }
         }
         Command::Aggregate { dir, quiet } => aggregate_cmd::run(&dir, quiet),
-        Command::Worker {
-            dir,
-            run,
-            attempt,
-            prefix,
-            tag,
-        } => {
-            let code = beltsim_ensemble::worker::run(&beltsim_ensemble::worker::WorkerArgs {
-                dir,
-                run,
-                attempt,
-                prefix,
-                tag,
-            });
-            match code {
-                Ok(0) => Ok(()),
-                Ok(c) => return ExitCode::from(c as u8),
-                Err(e) => Err(e),
-            }
-        }
-        Command::Aggregator {
-            dir,
-            prefix,
-            tag,
-            connect,
-            quiet,
-            share,
-        } => beltsim_ensemble::aggregator::run(&beltsim_ensemble::aggregator::AggregatorArgs {
-            dir,
-            prefix,
-            tag,
-            connect,
-            quiet,
-            share,
-        }),
+        Command::Worker(args) => match beltsim_ensemble::worker::run(&args) {
+            Ok(0) => Ok(()),
+            Ok(c) => return ExitCode::from(c as u8),
+            Err(e) => Err(e),
+        },
+        Command::Aggregator(args) => beltsim_ensemble::aggregator::run(&args),
         Command::Convergence(args) => convergence::run(&args),
         Command::Bench {
             json,
