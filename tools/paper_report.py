@@ -70,6 +70,23 @@ def point_of(plan, **want):
     return None
 
 
+def vx_grid(res, plan, row_key, head, col_key, cols, col_names, cell=None, extra=None):
+    """V_x table: one row per value of the first axis (`row_key`), one column per value in
+    `cols` of `col_key`; `cell(m, s, n, row, col)` formats a cell, `extra(row)` adds a column."""
+    cell = cell or (lambda m, s, n, row, col: fmt(m, s))
+    rows = sorted({float(p["coords"][0][1]) for p in plan["points"]})
+    lead = f"| {head} | " + ("" if extra is None else "Gamma | ")
+    print(lead + " | ".join(col_names) + " |")
+    print("|---|" + ("" if extra is None else "---|") + "---|" * len(cols))
+    for r in rows:
+        cells = []
+        for c in cols:
+            m, s, n = vx(res, point_of(plan, **{row_key: r, col_key: c}))
+            cells.append(cell(m, s, n, r, c))
+        mid = "" if extra is None else f"{extra(r)} | "
+        print(f"| {r:g} | {mid}" + " | ".join(cells) + " |")
+
+
 def fig1a():
     got = load("fig1a")
     if not got:
@@ -77,18 +94,17 @@ def fig1a():
     res, plan = got
     print("\n### Fig. 1a: V_x(f) [m/s] for three angles\n")
     freqs = sorted({float(p["coords"][0][1]) for p in plan["points"]})
-    angles = [1.0471975511965976, 0.7853981633974483, 0.5235987755982988]
-    names = ["pi/3", "pi/4", "pi/6"]
-    print("| f [Hz] | Gamma | " + " | ".join(f"alpha = {n}" for n in names) + " |")
-    print("|---|---|" + "---|" * len(names))
-    for f in freqs:
-        g = 1e-3 * (2 * math.pi * f) ** 2 / 10.0
-        cells = []
-        for a in angles:
-            p = point_of(plan, frequency_hz=f, angle_rad=a)
-            m, s, n = vx(res, p)
-            cells.append(fmt(m, s) + ("" if n == 8 else f" (n={n})"))
-        print(f"| {f:g} | {g:.2f} | " + " | ".join(cells) + " |")
+    vx_grid(
+        res,
+        plan,
+        "frequency_hz",
+        "f [Hz]",
+        "angle_rad",
+        [1.0471975511965976, 0.7853981633974483, 0.5235987755982988],
+        [f"alpha = {n}" for n in ["pi/3", "pi/4", "pi/6"]],
+        cell=lambda m, s, n, f, a: fmt(m, s) + ("" if n == 8 else f" (n={n})"),
+        extra=lambda f: f"{1e-3 * (2 * math.pi * f) ** 2 / 10.0:.2f}",
+    )
     print(f"\nfailed runs: {res['failed_runs']}")
 
 
@@ -98,18 +114,17 @@ def fig1b():
         return
     res, plan = got
     print("\n### Fig. 1b: V_x(f) [m/s] for three amplitudes (alpha = pi/4)\n")
-    freqs = sorted({float(p["coords"][0][1]) for p in plan["points"]})
     amps = [1.5, 1.0, 0.5]
-    print("| f [Hz] | " + " | ".join(f"A_z = {a} <d> (Gamma)" for a in amps) + " |")
-    print("|---|" + "---|" * len(amps))
-    for f in freqs:
-        cells = []
-        for a in amps:
-            p = point_of(plan, frequency_hz=f, amplitude_z_d=a)
-            m, s, n = vx(res, p)
-            g = a * 1e-3 * (2 * math.pi * f) ** 2 / 10.0
-            cells.append(f"{fmt(m, s)} ({g:.2f})")
-        print(f"| {f:g} | " + " | ".join(cells) + " |")
+    vx_grid(
+        res,
+        plan,
+        "frequency_hz",
+        "f [Hz]",
+        "amplitude_z_d",
+        amps,
+        [f"A_z = {a} <d> (Gamma)" for a in amps],
+        cell=lambda m, s, n, f, a: f"{fmt(m, s)} ({a * 1e-3 * (2 * math.pi * f) ** 2 / 10.0:.2f})",
+    )
     got = load("fig1b-friction")
     if not got:
         return
@@ -132,13 +147,7 @@ def fig1c():
         return
     res, plan = got
     print("\n### Fig. 1c: V_x(gamma_s) [m/s] at 20 and 50 Hz\n")
-    gs = sorted({float(p["coords"][0][1]) for p in plan["points"]})
-    print("| gamma_s [g] | 20 Hz | 50 Hz |")
-    print("|---|---|---|")
-    for g in gs:
-        a = point_of(plan, damping_shear_g=g, frequency_hz=20.0)
-        b = point_of(plan, damping_shear_g=g, frequency_hz=50.0)
-        print(f"| {g:g} | {fmt(*vx(res, a)[:2])} | {fmt(*vx(res, b)[:2])} |")
+    vx_grid(res, plan, "damping_shear_g", "gamma_s [g]", "frequency_hz", [20.0, 50.0], ["20 Hz", "50 Hz"])
 
 
 def profile_table(name, title, obs, zs=(0.5, 1.5, 2.5, 4.5, 6.5, 8.5, 9.5, 10.5, 12.5, 15.5, 20.5)):
@@ -220,13 +229,7 @@ def fig6():
         return
     res, plan = got
     print("\n### Fig. 6: V_x(d_o) [m/s] with an obstacle at (L/2, A_z)\n")
-    ds = sorted({float(p["coords"][0][1]) for p in plan["points"]})
-    print("| d_o [<d>] | 80 Hz | 20 Hz |")
-    print("|---|---|---|")
-    for d in ds:
-        a = point_of(plan, diameter_d=d, frequency_hz=80.0)
-        b = point_of(plan, diameter_d=d, frequency_hz=20.0)
-        print(f"| {d:g} | {fmt(*vx(res, a)[:2])} | {fmt(*vx(res, b)[:2])} |")
+    vx_grid(res, plan, "diameter_d", "d_o [<d>]", "frequency_hz", [80.0, 20.0], ["80 Hz", "20 Hz"])
     got = load("fig1a")
     if got:
         r1, p1 = got
