@@ -491,10 +491,13 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
             )?;
         }
         None => {
+            let mut skipped: Vec<u32> = live.skipped.iter().copied().collect();
+            skipped.sort_unstable();
             write_results(
                 &args.dir,
                 &live.plan,
                 failed,
+                &skipped,
                 Some(serde_json::to_value(&live.counters)?),
             )?;
         }
@@ -541,24 +544,17 @@ pub(crate) fn log_finished(
 }
 
 /// Compute the results from the records in `dir` and write `results.{json,csv}` and the plots.
+/// Runs in `skipped` (an adaptive study's runs that were not needed) are not reported missing.
 pub fn write_results(
     dir: &Path,
     plan: &Plan,
     failed: Vec<u32>,
+    skipped: &[u32],
     telemetry: Option<serde_json::Value>,
 ) -> Result<Results> {
     let (stats, runs, missing) = results::collect(plan, dir)?;
     let bin_width_d = 1.0;
     let rows = results::rows(plan, &stats, bin_width_d);
-    // An adaptive study's runs that were not needed are not missing.
-    let adaptive: Option<crate::coordinator::AdaptiveReport> =
-        std::fs::read(crate::coordinator::adaptive_path(dir))
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok());
-    let skipped = adaptive
-        .as_ref()
-        .map(|a| a.skipped_runs.clone())
-        .unwrap_or_default();
     let missing: Vec<u32> = missing
         .into_iter()
         .filter(|m| !failed.contains(m) && !skipped.contains(m))

@@ -375,11 +375,9 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
         }
         owner.cleanup_dead();
     }
-    if plan.target.is_some() {
-        let skipped = adaptive.write(&dir, &plan, started, interrupted, args.quiet)?;
-        for r in skipped {
-            agg.tell(&format!("skip {r}"));
-        }
+    let skipped = adaptive.write(&dir, &plan, started, interrupted, args.quiet)?;
+    for r in &skipped {
+        agg.tell(&format!("skip {r}"));
     }
     agg.tell("done");
     agg.stdin = None;
@@ -411,7 +409,7 @@ pub fn run(args: &RunArgs) -> Result<Outcome> {
         crate::results::read(&dir)?
     } else {
         eprintln!("warning: the aggregator ended with {status}; computing the results from the run records");
-        aggregator::write_results(&dir, &plan, failed.clone(), None)?
+        aggregator::write_results(&dir, &plan, failed.clone(), &skipped, None)?
     };
     if !args.quiet {
         eprintln!(
