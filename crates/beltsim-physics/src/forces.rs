@@ -10,16 +10,17 @@ use crate::math::min_image;
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]
 pub struct ForceParams {
-    /// `Y / <m>` (1/s^2).
-    pub k: f64,
-    /// `gamma / dt` (1/s^2), acting on scaled velocities.
-    pub gn_h: f64,
-    /// `gamma_s / dt` (1/s^2).
-    pub gs_h: f64,
-    /// Periodic width (m) and its half.
+    /// Spring constant over the mean mass, `Y / <m>` (1/s^2).
+    pub stiffness: f64,
+    /// Normal dissipation over the time step, `gamma / dt` (1/s^2): it multiplies scaled
+    /// velocities `v dt`, so that the force needs no division by `dt`.
+    pub damping_normal_over_dt: f64,
+    /// Shear friction over the time step, `gamma_s / dt` (1/s^2), the same way.
+    pub damping_shear_over_dt: f64,
+    /// Periodic width L (m).
     pub width: f64,
-    /// `width / 2`.
-    pub half: f64,
+    /// Half the periodic width, `L / 2` (m).
+    pub half_width: f64,
     /// `1 / <d>` (1/m): overlap ratio against the belt's virtual disc.
     pub inv_d_mean: f64,
 }
@@ -29,37 +30,38 @@ pub struct ForceParams {
 pub struct BeltState {
     /// Belt surface height `z_b` (m).
     pub z: f64,
-    /// Belt velocities times dt (m).
-    pub vx_h: f64,
-    /// Belt vertical velocity times dt (m).
-    pub vz_h: f64,
+    /// Belt horizontal velocity times dt, `v_x,b dt` (m).
+    pub vx_dt: f64,
+    /// Belt vertical velocity times dt, `v_z,b dt` (m).
+    pub vz_dt: f64,
 }
 
 /// The fixed obstacle, as the force loop sees it.
 #[derive(Clone, Copy, Debug)]
 pub struct ObstacleGeom {
-    /// Centre (m).
+    /// Centre x (m), lab frame.
     pub x: f64,
-    /// Centre (m).
+    /// Centre z (m), lab frame.
     pub z: f64,
-    /// Radius (m).
-    pub r: f64,
+    /// Radius `d_o / 2` (m).
+    pub radius: f64,
     /// `1 / d_o` (1/m).
-    pub inv_d: f64,
+    pub inv_diameter: f64,
 }
 
 /// Per-step sums the diagnostics and guards need.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Tally {
-    /// Elastic energy `sum 1/2 Y delta^2` (per `<m>`).
+    /// Elastic energy `sum 1/2 Y delta^2` (`<m> m^2/s^2`).
     pub elastic: f64,
-    /// Energy dissipated during this step, `sum (gamma v_n^2 + gamma_s v_t^2) m_eff dt`.
+    /// Energy dissipated during this step, `sum (gamma v_n^2 + gamma_s v_t^2) m_eff dt`
+    /// (`<m> m^2/s^2`).
     pub dissipated: f64,
-    /// Work done by the belt during this step, `F_belt . v_belt dt`.
+    /// Work done by the belt during this step, `F_belt . v_belt dt` (`<m> m^2/s^2`).
     pub belt_work: f64,
-    /// Largest overlap as a fraction of the smaller diameter of its contact.
+    /// Largest overlap as a fraction of the smaller diameter of its contact (dimensionless).
     pub max_overlap: f64,
-    /// Disc with that overlap.
+    /// Disc with that overlap (storage slot).
     pub worst: u32,
     /// Number of disc-belt contacts.
     pub belt_contacts: u32,
@@ -68,16 +70,16 @@ pub struct Tally {
 /// Read-only per-disc data of the force loop.
 #[derive(Clone, Copy, Debug)]
 pub struct DiscView<'a> {
-    /// Radii (m).
-    pub rad: &'a [f64],
+    /// Radii `d_i / 2` (m).
+    pub radius: &'a [f64],
     /// `1 / d_i` (1/m).
-    pub inv_d: &'a [f64],
-    /// Masses (in `<m>`).
+    pub inv_diameter: &'a [f64],
+    /// Masses `m_i` (in `<m>`).
     pub mass: &'a [f64],
-    /// `m_eff / <m>` against the belt.
+    /// `m_eff / <m>` against the belt (dimensionless).
     pub meff_belt: &'a [f64],
-    /// `m_eff / <m>` against the obstacle.
-    pub meff_obst: &'a [f64],
+    /// `m_eff / <m>` against the obstacle (dimensionless).
+    pub meff_obstacle: &'a [f64],
 }
 
 /// Positions and scaled velocities at which forces are evaluated.
@@ -114,33 +116,37 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let n = kin.x.len();
     let mut t = Tally::default();
     let (x, z, vx, vz) = (&kin.x[..n], &kin.z[..n], &kin.vx[..n], &kin.vz[..n]);
-    let (rad, inv_d, mass) = (&discs.rad[..n], &discs.inv_d[..n], &discs.mass[..n]);
+    let (radius, inv_diameter, mass) = (
+        &discs.radius[..n],
+        &discs.inv_diameter[..n],
+        &discs.mass[..n],
+    );
     let meff_belt = &discs.meff_belt[..n];
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
     // Belt: virtual disc of diameter <d> under each disc; the normal is always +z, so a centre
     // that dips below the surface is still pushed up. This loop also initialises the forces.
     for i in 0..n {
-        let delta = rad[i] - (z[i] - belt.z);
+        let delta = radius[i] - (z[i] - belt.z);
         if delta > 0.0 {
-            let me = meff_belt[i];
-            let dvz = vz[i] - belt.vz_h;
-            let fzc = p.k * delta - p.gn_h * me * dvz;
+            let meff = meff_belt[i];
+            let dvz = vz[i] - belt.vz_dt;
+            let fzc = p.stiffness * delta - p.damping_normal_over_dt * meff * dvz;
             fz[i] = fzc;
-            t.elastic += 0.5 * p.k * delta * delta;
-            t.dissipated += p.gn_h * me * dvz * dvz;
-            t.belt_work += fzc * belt.vz_h;
+            t.elastic += 0.5 * p.stiffness * delta * delta;
+            t.dissipated += p.damping_normal_over_dt * meff * dvz * dvz;
+            t.belt_work += fzc * belt.vz_dt;
             t.belt_contacts += 1;
             if SHEAR {
-                let dvx = vx[i] - belt.vx_h;
-                let fxc = -p.gs_h * me * dvx;
+                let dvx = vx[i] - belt.vx_dt;
+                let fxc = -p.damping_shear_over_dt * meff * dvx;
                 fx[i] = fxc;
-                t.dissipated += p.gs_h * me * dvx * dvx;
-                t.belt_work += fxc * belt.vx_h;
+                t.dissipated += p.damping_shear_over_dt * meff * dvx * dvx;
+                t.belt_work += fxc * belt.vx_dt;
             } else {
                 fx[i] = 0.0;
             }
-            let ratio = delta * inv_d[i].max(p.inv_d_mean);
+            let ratio = delta * inv_diameter[i].max(p.inv_d_mean);
             if ratio > t.max_overlap {
                 t.max_overlap = ratio;
                 t.worst = i as u32;
@@ -153,10 +159,10 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
 
     for (&i, &j) in pair_i.iter().zip(pair_j) {
         let (i, j) = (i as usize, j as usize);
-        let dx = min_image(x[j] - x[i], p.width, p.half);
+        let dx = min_image(x[j] - x[i], p.width, p.half_width);
         let dz = z[j] - z[i];
         let r2 = dx * dx + dz * dz;
-        let sum = rad[i] + rad[j];
+        let sum = radius[i] + radius[j];
         if r2 >= sum * sum {
             continue;
         }
@@ -164,28 +170,28 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         let inv_r = 1.0 / r;
         let (nx, nz) = (dx * inv_r, dz * inv_r);
         let delta = sum - r;
-        let me = mass[i] * mass[j] / (mass[i] + mass[j]);
+        let meff = mass[i] * mass[j] / (mass[i] + mass[j]);
         let (dvx, dvz) = (vx[i] - vx[j], vz[i] - vz[j]);
         let vn = dvx * nx + dvz * nz;
         // Force on i along n (n points from i to j): spring pushes i away, dashpot opposes vn.
-        let fn_ = -p.k * delta - p.gn_h * me * vn;
+        let fn_ = -p.stiffness * delta - p.damping_normal_over_dt * meff * vn;
         let mut fxi = fn_ * nx;
         let mut fzi = fn_ * nz;
-        t.elastic += 0.5 * p.k * delta * delta;
-        t.dissipated += p.gn_h * me * vn * vn;
+        t.elastic += 0.5 * p.stiffness * delta * delta;
+        t.dissipated += p.damping_normal_over_dt * meff * vn * vn;
         if SHEAR {
             // t = (-n_z, n_x)
             let vt = -dvx * nz + dvz * nx;
-            let ft = -p.gs_h * me * vt;
+            let ft = -p.damping_shear_over_dt * meff * vt;
             fxi -= ft * nz;
             fzi += ft * nx;
-            t.dissipated += p.gs_h * me * vt * vt;
+            t.dissipated += p.damping_shear_over_dt * meff * vt * vt;
         }
         fx[i] += fxi;
         fz[i] += fzi;
         fx[j] -= fxi;
         fz[j] -= fzi;
-        let ratio = delta * inv_d[i].max(inv_d[j]);
+        let ratio = delta * inv_diameter[i].max(inv_diameter[j]);
         if ratio > t.max_overlap {
             t.max_overlap = ratio;
             t.worst = i as u32;
@@ -194,13 +200,13 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
 
     if OBSTACLE {
         if let Some(o) = obstacle {
-            let meff_obst = &discs.meff_obst[..n];
+            let meff_obstacle = &discs.meff_obstacle[..n];
             for &i in near_obstacle {
                 let i = i as usize;
-                let dx = min_image(o.x - x[i], p.width, p.half);
+                let dx = min_image(o.x - x[i], p.width, p.half_width);
                 let dz = o.z - z[i];
                 let r2 = dx * dx + dz * dz;
-                let sum = rad[i] + o.r;
+                let sum = radius[i] + o.radius;
                 if r2 >= sum * sum {
                     continue;
                 }
@@ -208,25 +214,25 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
                 let inv_r = 1.0 / r;
                 let (nx, nz) = (dx * inv_r, dz * inv_r);
                 let delta = sum - r;
-                let me = meff_obst[i];
+                let meff = meff_obstacle[i];
                 let vn = vx[i] * nx + vz[i] * nz;
-                let fn_ = -p.k * delta - p.gn_h * me * vn;
+                let fn_ = -p.stiffness * delta - p.damping_normal_over_dt * meff * vn;
                 let mut fxi = fn_ * nx;
                 let mut fzi = fn_ * nz;
-                t.elastic += 0.5 * p.k * delta * delta;
-                t.dissipated += p.gn_h * me * vn * vn;
+                t.elastic += 0.5 * p.stiffness * delta * delta;
+                t.dissipated += p.damping_normal_over_dt * meff * vn * vn;
                 if SHEAR {
                     let vt = -vx[i] * nz + vz[i] * nx;
-                    let ft = -p.gs_h * me * vt;
+                    let ft = -p.damping_shear_over_dt * meff * vt;
                     fxi -= ft * nz;
                     fzi += ft * nx;
-                    t.dissipated += p.gs_h * me * vt * vt;
+                    t.dissipated += p.damping_shear_over_dt * meff * vt * vt;
                 }
                 fx[i] += fxi;
                 fz[i] += fzi;
                 // Against the disc's own diameter: the obstacle is rigid and fixed, and a tiny one
                 // (0.1 <d>) carrying the bed's weight is no sign of a numerical failure.
-                let ratio = delta * inv_d[i];
+                let ratio = delta * inv_diameter[i];
                 if ratio > t.max_overlap {
                     t.max_overlap = ratio;
                     t.worst = i as u32;

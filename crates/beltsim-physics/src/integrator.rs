@@ -144,14 +144,15 @@ pub fn predict_axis<S: SchemeKind>(a: &mut Axis) {
 }
 
 /// Predictor over both axes in one pass, fused with the neighbour-list check: returns whether
-/// some disc's predicted centre moved farther than `sqrt(lim2)` from its reference (or is not
-/// finite), so that the positions are read once per step.
+/// some disc's predicted centre moved farther than `sqrt(max_drift_sq)` (`max_drift_sq` in m^2)
+/// from its reference `(x_ref, z_ref)` (m), or is not finite, so that the positions are read
+/// once per step.
 pub fn predict_both<S: SchemeKind>(
     xs: &mut Axis,
     zs: &mut Axis,
     x_ref: &[f64],
     z_ref: &[f64],
-    lim2: f64,
+    max_drift_sq: f64,
 ) -> bool {
     let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
     let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
@@ -177,24 +178,26 @@ pub fn predict_both<S: SchemeKind>(
         let dx = v[0] - xr[i];
         let dz = w[0] - zr[i];
         // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which checks.
-        moved |= !(dx * dx + dz * dz <= lim2);
+        moved |= !(dx * dx + dz * dz <= max_drift_sq);
     }
     moved
 }
 
-/// Corrector over both axes in one pass (`bias_z`: gravity's `-g dt^2 / 2`).
+/// Corrector over both axes in one pass: the new `r_2` target of disc i is its force (per `<m>`)
+/// times `half_dt2_over_mass[i] = dt^2 / (2 m_i)` (s^2, with `m_i` in `<m>`), plus `bias_z` along z
+/// (gravity's `-g dt^2 / 2`, m).
 pub fn correct_both<S: SchemeKind>(
     xs: &mut Axis,
     zs: &mut Axis,
     fx: &[f64],
     fz: &[f64],
-    c2m: &[f64],
+    half_dt2_over_mass: &[f64],
     bias_z: f64,
 ) {
     let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
     let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
     let n = x0.len();
-    let (fx, fz, c2m) = (&fx[..n], &fz[..n], &c2m[..n]);
+    let (fx, fz, half_dt2_over_mass) = (&fx[..n], &fz[..n], &half_dt2_over_mass[..n]);
     let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
     let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
     let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
@@ -202,8 +205,8 @@ pub fn correct_both<S: SchemeKind>(
     for i in 0..n {
         let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
         let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
-        correct_one(S::SCHEME, &mut v, fx[i] * c2m[i]);
-        correct_one(S::SCHEME, &mut w, fz[i] * c2m[i] + bias_z);
+        correct_one(S::SCHEME, &mut v, fx[i] * half_dt2_over_mass[i]);
+        correct_one(S::SCHEME, &mut w, fz[i] * half_dt2_over_mass[i] + bias_z);
         store::<S>([x0, x1, x2, x3, x4, x5], i, v);
         store::<S>([z0, z1, z2, z3, z4, z5], i, w);
     }

@@ -12,15 +12,21 @@
 
 // `!(x <= limit)` is how the guards say "past the limit or NaN": keep it.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The FTZ/DAZ switch of `fpu` is the only unsafe code, allowed there alone (`forbid` could not
+// be lifted for one module).
+#![deny(unsafe_code)]
 
 pub mod error;
 pub mod forces;
+mod fpu;
 pub mod integrator;
+mod ledger;
 pub mod math;
 pub mod model;
 pub mod neighbors;
 pub mod observe;
 pub mod rng;
+mod setup;
 pub mod sim;
 pub mod stability;
 

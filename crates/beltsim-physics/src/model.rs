@@ -9,6 +9,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::math::{Real, TAU};
 
+/// Pitch of the placement lattice, in units of the largest diameter `d_max` (dimensionless,
+/// 1.05): the discs start at least `0.05 d_max` apart. The stability check's impact estimate
+/// uses it too, for the height the bed loses when it packs.
+pub(crate) const LATTICE_PITCH: f64 = 1.05;
+
 /// Mass of the belt's virtual disc in `m_eff` (MODEL.md "Walls and obstacle").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]

@@ -25,8 +25,11 @@ pub struct VerletList {
     pub x_ref: Vec<f64>,
     /// z of every disc at the last build (m).
     pub z_ref: Vec<f64>,
+    /// Cell of every disc at the last build (column-major index).
     cell_of: Vec<u32>,
+    /// Start of every cell's discs in `order`, and one past the last cell's.
     cell_start: Vec<u32>,
+    /// Fill cursor of every cell during the counting sort.
     cell_fill: Vec<u32>,
     /// Number of builds so far.
     pub builds: u64,
@@ -62,9 +65,9 @@ impl VerletList {
         }
     }
 
-    /// Build the list for discs at `(x, z)` with radii `rad`. `x` must already be wrapped into
-    /// `[0, width)`.
-    pub fn build(&mut self, x: &[f64], z: &[f64], rad: &[f64], g: &ListGeometry) {
+    /// Build the list for discs at `(x, z)` (m) with radii `radius` (m). `x` must already be
+    /// wrapped into `[0, width)`.
+    pub fn build(&mut self, x: &[f64], z: &[f64], radius: &[f64], g: &ListGeometry) {
         let n = x.len();
         self.builds += 1;
         self.x_ref.clear();
@@ -75,28 +78,28 @@ impl VerletList {
         self.pair_j.clear();
         self.near_obstacle.clear();
         self.order.clear();
-        let half = 0.5 * g.width;
+        let half_width = 0.5 * g.width;
         let skin = g.skin;
-        let cell_min = g.d_max + skin;
-        let ncx = (g.width / cell_min).floor() as usize;
+        let min_cell_side = g.d_max + skin;
+        let columns = (g.width / min_cell_side).floor() as usize;
 
         if let Some((xo, zo, ro)) = g.obstacle {
             for i in 0..n {
-                let dx = min_image(xo - x[i], g.width, half);
+                let dx = min_image(xo - x[i], g.width, half_width);
                 let dz = zo - z[i];
-                let c = rad[i] + ro + skin;
+                let c = radius[i] + ro + skin;
                 if dx * dx + dz * dz < c * c {
                     self.near_obstacle.push(i as u32);
                 }
             }
         }
 
-        if ncx < 3 || n < 32 {
+        if columns < 3 || n < 32 {
             // Too narrow for a 3-cell stencil, or too few discs to pay for cells: all pairs.
             self.order.extend(0..n as u32);
             for i in 0..n {
                 for j in i + 1..n {
-                    self.try_pair(i, j, x, z, rad, g.width, half, skin);
+                    self.try_pair(i, j, x, z, radius, g.width, half_width, skin);
                 }
             }
             return;
@@ -107,39 +110,39 @@ impl VerletList {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
                 (lo.min(v), hi.max(v))
             });
-        let nz_cap = 4 * n + 16;
-        let nz = (((zmax - zmin) / cell_min).floor() as usize + 1).clamp(1, nz_cap);
-        let wx = g.width / ncx as f64;
-        let inv_wx = 1.0 / wx;
-        let inv_wz = 1.0 / cell_min;
-        let ncell = ncx * nz;
+        let max_rows = 4 * n + 16;
+        let rows = (((zmax - zmin) / min_cell_side).floor() as usize + 1).clamp(1, max_rows);
+        let cell_width = g.width / columns as f64;
+        let inv_cell_width = 1.0 / cell_width;
+        let inv_cell_height = 1.0 / min_cell_side;
+        let cells = columns * rows;
 
         self.cell_of.clear();
         self.cell_start.clear();
-        self.cell_start.resize(ncell + 1, 0);
+        self.cell_start.resize(cells + 1, 0);
         for i in 0..n {
-            let cx = ((x[i] * inv_wx) as usize).min(ncx - 1);
-            let cz = (((z[i] - zmin) * inv_wz) as usize).min(nz - 1);
-            let c = cx * nz + cz;
+            let cx = ((x[i] * inv_cell_width) as usize).min(columns - 1);
+            let cz = (((z[i] - zmin) * inv_cell_height) as usize).min(rows - 1);
+            let c = cx * rows + cz;
             self.cell_of.push(c as u32);
             self.cell_start[c + 1] += 1;
         }
-        for c in 0..ncell {
+        for c in 0..cells {
             self.cell_start[c + 1] += self.cell_start[c];
         }
         // Counting sort into `order` (stable, so the build is deterministic).
         self.order.resize(n, 0);
         self.cell_fill.clear();
-        self.cell_fill.extend_from_slice(&self.cell_start[..ncell]);
+        self.cell_fill.extend_from_slice(&self.cell_start[..cells]);
         for i in 0..n {
             let c = self.cell_of[i] as usize;
             self.order[self.cell_fill[c] as usize] = i as u32;
             self.cell_fill[c] += 1;
         }
 
-        for cx in 0..ncx {
-            for cz in 0..nz {
-                let c = cx * nz + cz;
+        for cx in 0..columns {
+            for cz in 0..rows {
+                let c = cx * rows + cz;
                 let (a0, a1) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
                 if a0 == a1 {
                     continue;
@@ -148,24 +151,24 @@ impl VerletList {
                 for a in a0..a1 {
                     for b in a + 1..a1 {
                         let (i, j) = (self.order[a] as usize, self.order[b] as usize);
-                        self.try_pair(i, j, x, z, rad, g.width, half, skin);
+                        self.try_pair(i, j, x, z, radius, g.width, half_width, skin);
                     }
                 }
                 // Half stencil: east, and the three cells of the row above.
-                let col = |x: usize| x * nz;
-                let east = col((cx + 1) % ncx) + cz;
+                let col = |column: usize| column * rows;
+                let east = col((cx + 1) % columns) + cz;
                 let mut others = [east, usize::MAX, usize::MAX, usize::MAX];
-                if cz + 1 < nz {
-                    others[1] = col((cx + ncx - 1) % ncx) + cz + 1;
+                if cz + 1 < rows {
+                    others[1] = col((cx + columns - 1) % columns) + cz + 1;
                     others[2] = col(cx) + cz + 1;
-                    others[3] = col((cx + 1) % ncx) + cz + 1;
+                    others[3] = col((cx + 1) % columns) + cz + 1;
                 }
                 for &o in others.iter().filter(|&&o| o != usize::MAX) {
                     let (b0, b1) = (self.cell_start[o] as usize, self.cell_start[o + 1] as usize);
                     for a in a0..a1 {
                         for b in b0..b1 {
                             let (i, j) = (self.order[a] as usize, self.order[b] as usize);
-                            self.try_pair(i, j, x, z, rad, g.width, half, skin);
+                            self.try_pair(i, j, x, z, radius, g.width, half_width, skin);
                         }
                     }
                 }
@@ -173,6 +176,7 @@ impl VerletList {
         }
     }
 
+    /// Record the pair `(i, j)` if the discs are closer than `r_i + r_j + skin` (all m).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn try_pair(
@@ -181,14 +185,14 @@ impl VerletList {
         j: usize,
         x: &[f64],
         z: &[f64],
-        rad: &[f64],
+        radius: &[f64],
         width: f64,
-        half: f64,
+        half_width: f64,
         skin: f64,
     ) {
-        let dx = min_image(x[j] - x[i], width, half);
+        let dx = min_image(x[j] - x[i], width, half_width);
         let dz = z[j] - z[i];
-        let c = rad[i] + rad[j] + skin;
+        let c = radius[i] + radius[j] + skin;
         if dx * dx + dz * dz < c * c {
             let (a, b) = if i < j { (i, j) } else { (j, i) };
             self.pair_i.push(a as u32);

@@ -1,31 +1,24 @@
-//! The simulation: state, the step loop, and the settle / shake / average protocol.
+//! The simulation's state and its stepping: construction from a model, a protocol and discs,
+//! accessors and energies, the force evaluation, the neighbour-list rebuild and the step loop
+//! with its guards. The settle / shake / average protocol is in `sim/protocol.rs` (a child
+//! module, so that it works on the same private state without widening its visibility).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Abort, AbortKind, Phase, SetupError};
 use crate::forces::{self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally};
+use crate::fpu::FlushDenormals;
 use crate::integrator::{correct_both, predict_both, Axis, SchemeKind, Vv, G5, G6};
-use crate::math::Real;
 use crate::model::{effective_mass, Model, Protocol, Scheme};
 use crate::neighbors::{ListGeometry, VerletList};
-use crate::observe::{Block, Series, Snapshot, Trajectory};
-use crate::rng::Rng;
+use crate::setup::check_model;
 use crate::stability::{self, StabilityReport};
 
-/// Initial condition of one disc, for hand-built configurations.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DiscInit {
-    /// Diameter (m).
-    pub diameter_m: Real,
-    /// Centre (m).
-    pub x_m: Real,
-    /// Centre (m).
-    pub z_m: Real,
-    /// Velocity (m/s).
-    pub vx_m_s: Real,
-    /// Velocity (m/s).
-    pub vz_m_s: Real,
-}
+mod protocol;
+
+pub use crate::ledger::EnergyLedger;
+pub use crate::setup::{place, DiscInit};
+pub use protocol::{Event, Progress, RunOutput, SettleOutcome};
 
 /// Which step-loop variant runs: features a scene does not use are compiled out of it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -38,154 +31,83 @@ pub struct Variant {
     pub obstacle: bool,
 }
 
-/// How settling ended.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SettleOutcome {
-    /// Whether the mean squared velocity dropped below the threshold.
-    pub settled: bool,
-    /// Steps spent settling.
-    pub steps: u64,
-    /// Time spent settling (s).
-    pub time_s: f64,
-    /// Mean squared velocity per disc at the end (m^2/s^2).
-    pub mean_sq_velocity_m2_s2: f64,
-}
-
-/// Progress report, sent once per belt cycle while shaking and about as often while settling.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Progress {
-    /// Current phase.
-    pub phase: Phase,
-    /// Shaking cycles done.
-    pub cycle: u64,
-    /// Shaking cycles in the run.
-    pub cycles_total: u64,
-    /// Simulated time in the phase (s).
-    pub time_s: f64,
-    /// Mean squared velocity per disc (m^2/s^2).
-    pub mean_sq_velocity_m2_s2: f64,
-}
-
-/// What a run reports while it goes: progress about once per belt cycle, and each block of the
-/// averaging window as soon as it is complete.
-#[derive(Clone, Copy, Debug)]
-pub enum Event<'a> {
-    /// Progress.
-    Progress(&'a Progress),
-    /// Block `index` of the averaging window is complete.
-    Block {
-        /// Index in the averaging window.
-        index: usize,
-        /// The block.
-        block: &'a Block,
-    },
-}
-
-/// Energy bookkeeping, per `<m>`: `E(t) - E(t0) = W_belt - D` in exact arithmetic.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct EnergyLedger {
-    /// Total energy (kinetic + gravitational + elastic) at the start of the phase.
-    pub e0: f64,
-    /// Work done by the belt since.
-    pub work: f64,
-    /// Energy dissipated since.
-    pub dissipated: f64,
-    /// Sum of |work| and dissipation increments: the energy that flowed through the system.
-    pub throughput: f64,
-    /// Largest kinetic energy seen at a check since the start of the phase: the energy that
-    /// gravity and the springs exchange with the motion, which the throughput does not count
-    /// (a single disc bouncing without loss has no throughput at all).
-    #[serde(default)]
-    pub kinetic_max: f64,
-    /// Largest |residual| / scale seen.
-    pub worst_relative: f64,
-    prev_work: f64,
-    prev_diss: f64,
-}
-
-impl EnergyLedger {
-    fn add(&mut self, t: &Tally) {
-        let dw = 0.5 * (self.prev_work + t.belt_work);
-        let dd = 0.5 * (self.prev_diss + t.dissipated);
-        self.work += dw;
-        self.dissipated += dd;
-        self.throughput += dw.abs() + dd;
-        self.prev_work = t.belt_work;
-        self.prev_diss = t.dissipated;
-    }
-}
-
-/// Everything a finished run produced.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunOutput {
-    /// Kernel variant that ran.
-    pub variant: Variant,
-    /// Time step (s).
-    pub dt_s: f64,
-    /// Steps per belt cycle.
-    pub steps_per_cycle: u64,
-    /// Settling.
-    pub settle: SettleOutcome,
-    /// Blocks of the averaging window, in order.
-    pub blocks: Vec<Block>,
-    /// Per-sample series of the shaking phase.
-    pub series: Series,
-    /// One cycle of trajectories, if requested.
-    pub trajectory: Option<Trajectory>,
-    /// Snapshots, if requested.
-    pub snapshots: Vec<Snapshot>,
-    /// Energy ledger of the shaking phase.
-    pub energy: EnergyLedger,
-    /// Largest overlap / smaller diameter in the shaking phase.
-    pub max_overlap: f64,
-    /// Neighbour-list builds.
-    pub list_builds: u64,
-    /// Steps in all.
-    pub steps: u64,
-}
-
 /// A simulation: an immutable model and protocol, and one mutable state.
+///
+/// Per-disc vectors are in storage order, which is permuted for locality in large systems;
+/// `id` maps a storage slot back to the disc's original index. Velocities are kept scaled,
+/// as `v dt` (m), the integrator's `r_1`.
 #[derive(Clone, Debug)]
 pub struct Simulation {
+    /// The physical system.
     model: Model,
+    /// The run protocol.
     protocol: Protocol,
+    /// The setup's stability analysis (it also resolved `dt`).
     stability: StabilityReport,
+    /// Step-loop variant in use.
     variant: Variant,
+    /// Time step (s).
     dt: f64,
-    spc: u64,
-    // Per disc, in storage order (permuted for locality); `id` maps back.
+    /// Steps per belt cycle (the cycle is a whole number of steps).
+    steps_per_cycle: u64,
+    /// Original index of the disc in each storage slot.
     id: Vec<u32>,
+    /// Periodic image of each disc: how many widths L its x was wrapped back by (unwrapped
+    /// `x = x_stored + image L`).
     image: Vec<i64>,
+    /// Diameters `d_i` (m).
     diameter: Vec<f64>,
-    rad: Vec<f64>,
-    inv_d: Vec<f64>,
+    /// Radii `d_i / 2` (m).
+    radius: Vec<f64>,
+    /// `1 / d_i` (1/m).
+    inv_diameter: Vec<f64>,
+    /// Masses `m_i` (in `<m>`).
     mass: Vec<f64>,
-    c2m: Vec<f64>,
+    /// `dt^2 / (2 m_i)` (s^2, with `m_i` in `<m>`): turns a force per `<m>` into the `r_2`
+    /// target of the corrector.
+    half_dt2_over_mass: Vec<f64>,
+    /// `m_eff / <m>` of each disc against the belt (dimensionless).
     meff_belt: Vec<f64>,
-    meff_obst: Vec<f64>,
+    /// `m_eff / <m>` of each disc against the obstacle (dimensionless).
+    meff_obstacle: Vec<f64>,
+    /// Scaled derivatives of x (`r_0` in m, wrapped into `[0, L)` at each list build).
     xs: Axis,
+    /// Scaled derivatives of z (`r_0` in m, lab frame).
     zs: Axis,
+    /// Horizontal forces of the last evaluation, per `<m>` (m/s^2 times `<m>`).
     fx: Vec<f64>,
+    /// Vertical forces of the last evaluation, per `<m>` (m/s^2 times `<m>`).
     fz: Vec<f64>,
-    scratch: Vec<f64>,
-    scratch_i: Vec<i64>,
+    /// Scratch buffer of the locality permutation (f64 vectors).
+    scratch_f64: Vec<f64>,
+    /// Scratch buffer of the locality permutation (integer vectors).
+    scratch_i64: Vec<i64>,
+    /// Verlet neighbour list.
     list: VerletList,
-    geom: ListGeometry,
-    fp: ForceParams,
+    /// Geometry the neighbour list is built with.
+    list_geometry: ListGeometry,
+    /// Constants of the force evaluation.
+    force_params: ForceParams,
+    /// The obstacle as the force loop sees it, if any.
     obstacle: Option<ObstacleGeom>,
-    // Time.
+    /// Current phase.
     phase: Phase,
+    /// Steps since the start of the phase.
     step: u64,
+    /// Whether the belt moves (shaking) or rests at z = 0 (settling).
     belt_on: bool,
+    /// Steps in all phases.
     total_steps: u64,
+    /// Energy ledger of the phase.
     ledger: EnergyLedger,
-    last: Tally,
+    /// Tally of the last force evaluation.
+    last_tally: Tally,
+    /// Largest overlap / smaller diameter in the phase.
     max_overlap: f64,
+    /// Largest overlap / smaller diameter in the current block of the averaging window.
     window_overlap: f64,
 }
 
-/// Placement lattice pitch, in units of the largest diameter.
-pub(crate) const LATTICE_PITCH: f64 = 1.05;
 /// Re-sort discs into cell order every this many list builds (large systems only).
 const SORT_EVERY_BUILDS: u64 = 64;
 /// Systems at least this large are kept in cell order.
@@ -193,7 +115,7 @@ const SORT_MIN_DISCS: usize = 2048;
 
 impl Simulation {
     /// Set up a run: resolve and check the time step, place the discs at random
-    /// (non-overlapping, jittered lattice) with the protocol's seed.
+    /// (non-overlapping, jittered lattice, see [`place`]) with the protocol's seed.
     pub fn new(model: Model, protocol: Protocol) -> Result<Self, SetupError> {
         let discs = place(&model, &protocol)?;
         Self::from_discs(model, protocol, &discs)
@@ -208,7 +130,7 @@ impl Simulation {
         check_model(&model, &protocol)?;
         let stability = stability::analyze(&model, &protocol).map_err(SetupError::Unstable)?;
         let dt = stability.dt_s;
-        let spc = stability.steps_per_cycle;
+        let steps_per_cycle = stability.steps_per_cycle;
         let n = discs.len();
         let variant = Variant {
             scheme: protocol.scheme,
@@ -217,8 +139,8 @@ impl Simulation {
         };
         let diameter: Vec<f64> = discs.iter().map(|d| d.diameter_m).collect();
         let mass: Vec<f64> = diameter.iter().map(|&d| model.mass_of(d)).collect();
-        let wall = model.wall_disc_mass();
-        let obst_m = model.obstacle_mass();
+        let wall_mass = model.wall_disc_mass();
+        let obstacle_mass = model.obstacle_mass();
         let mut xs = Axis::zeros(n);
         let mut zs = Axis::zeros(n);
         for (i, d) in discs.iter().enumerate() {
@@ -231,38 +153,41 @@ impl Simulation {
         let obstacle = model.obstacle.map(|o| ObstacleGeom {
             x: o.x_m,
             z: o.z_m,
-            r: 0.5 * o.diameter_m,
-            inv_d: 1.0 / o.diameter_m,
+            radius: 0.5 * o.diameter_m,
+            inv_diameter: 1.0 / o.diameter_m,
         });
         let mut sim = Self {
             id: (0..n as u32).collect(),
             image: vec![0; n],
-            rad: diameter.iter().map(|d| 0.5 * d).collect(),
-            inv_d: diameter.iter().map(|d| 1.0 / d).collect(),
-            c2m: mass.iter().map(|m| 0.5 * dt * dt / m).collect(),
-            meff_belt: mass.iter().map(|&m| effective_mass(m, wall)).collect(),
-            meff_obst: mass.iter().map(|&m| effective_mass(m, obst_m)).collect(),
+            radius: diameter.iter().map(|d| 0.5 * d).collect(),
+            inv_diameter: diameter.iter().map(|d| 1.0 / d).collect(),
+            half_dt2_over_mass: mass.iter().map(|m| 0.5 * dt * dt / m).collect(),
+            meff_belt: mass.iter().map(|&m| effective_mass(m, wall_mass)).collect(),
+            meff_obstacle: mass
+                .iter()
+                .map(|&m| effective_mass(m, obstacle_mass))
+                .collect(),
             diameter,
             mass,
             xs,
             zs,
             fx: vec![0.0; n],
             fz: vec![0.0; n],
-            scratch: Vec::with_capacity(n),
-            scratch_i: Vec::with_capacity(n),
+            scratch_f64: Vec::with_capacity(n),
+            scratch_i64: Vec::with_capacity(n),
             list: VerletList::with_capacity(n),
-            geom: ListGeometry {
+            list_geometry: ListGeometry {
                 width: model.width_m,
                 skin: protocol.skin_m,
                 d_max,
-                obstacle: obstacle.map(|o| (o.x, o.z, o.r)),
+                obstacle: obstacle.map(|o| (o.x, o.z, o.radius)),
             },
-            fp: ForceParams {
-                k: model.contact.stiffness_per_s2,
-                gn_h: model.contact.damping_normal_per_s / dt,
-                gs_h: model.contact.damping_shear_per_s / dt,
+            force_params: ForceParams {
+                stiffness: model.contact.stiffness_per_s2,
+                damping_normal_over_dt: model.contact.damping_normal_per_s / dt,
+                damping_shear_over_dt: model.contact.damping_shear_per_s / dt,
                 width: model.width_m,
-                half: 0.5 * model.width_m,
+                half_width: 0.5 * model.width_m,
                 inv_d_mean: 1.0 / model.mean_diameter_m,
             },
             obstacle,
@@ -271,13 +196,13 @@ impl Simulation {
             belt_on: false,
             total_steps: 0,
             ledger: EnergyLedger::default(),
-            last: Tally::default(),
+            last_tally: Tally::default(),
             max_overlap: 0.0,
             window_overlap: 0.0,
             stability,
             variant,
             dt,
-            spc,
+            steps_per_cycle,
             model,
             protocol,
         };
@@ -293,11 +218,11 @@ impl Simulation {
     /// Forces of the initial state into `r_2` (so the first prediction is consistent).
     fn init_accelerations(&mut self) {
         let t = self.evaluate_forces();
-        self.last = t;
-        let g_h2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
+        self.last_tally = t;
+        let gravity_r2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
         for i in 0..self.n() {
-            self.xs.r[2][i] = self.fx[i] * self.c2m[i];
-            self.zs.r[2][i] = self.fz[i] * self.c2m[i] + g_h2;
+            self.xs.r[2][i] = self.fx[i] * self.half_dt2_over_mass[i];
+            self.zs.r[2][i] = self.fz[i] * self.half_dt2_over_mass[i] + gravity_r2;
         }
     }
 
@@ -311,7 +236,7 @@ impl Simulation {
     }
     /// Steps per belt cycle.
     pub fn steps_per_cycle(&self) -> u64 {
-        self.spc
+        self.steps_per_cycle
     }
     /// The setup's stability analysis.
     pub fn stability(&self) -> &StabilityReport {
@@ -348,8 +273,8 @@ impl Simulation {
         self.variant.obstacle = obstacle;
     }
 
+    /// Storage slot of original disc `disc` (linear scan: used by tests and outputs only).
     fn slot(&self, disc: usize) -> usize {
-        // Storage slot of original disc `disc` (linear scan: used by tests and outputs only).
         self.id
             .iter()
             .position(|&v| v as usize == disc)
@@ -433,7 +358,7 @@ impl Simulation {
     /// Total energy: kinetic + gravitational (from z = 0) + elastic of the last force
     /// evaluation (`<m> m^2/s^2`).
     pub fn total_energy(&self) -> f64 {
-        self.kinetic_energy() + self.gravitational_energy() + self.last.elastic
+        self.kinetic_energy() + self.gravitational_energy() + self.last_tally.elastic
     }
 
     /// Gravitational energy from z = 0 (`<m> m^2/s^2`).
@@ -446,6 +371,7 @@ impl Simulation {
             .sum()
     }
 
+    /// Mean squared velocity per disc (m^2/s^2).
     fn mean_sq_velocity(&self) -> f64 {
         let inv_dt2 = 1.0 / (self.dt * self.dt);
         let s: f64 = (0..self.n())
@@ -464,8 +390,8 @@ impl Simulation {
         let (s, c) = (w * t).sin_cos();
         BeltState {
             z: b.amplitude_z_m * s,
-            vx_h: b.amplitude_x_m * w * c * self.dt,
-            vz_h: b.amplitude_z_m * w * c * self.dt,
+            vx_dt: b.amplitude_x_m * w * c * self.dt,
+            vz_dt: b.amplitude_z_m * w * c * self.dt,
         }
     }
 
@@ -488,12 +414,9 @@ impl Simulation {
         self.reset_ledger();
     }
 
+    /// Start a fresh energy ledger at the current total energy.
     fn reset_ledger(&mut self) {
-        self.ledger = EnergyLedger {
-            e0: self.total_energy(),
-            ..EnergyLedger::default()
-        };
-        self.ledger.prev_diss = self.last.dissipated;
+        self.ledger = EnergyLedger::starting_at(self.total_energy(), &self.last_tally);
     }
 
     /// Forces at the current (predicted) state into `fx`, `fz`, with the belt at the end of
@@ -502,15 +425,15 @@ impl Simulation {
     fn forces<const SHEAR: bool, const OBSTACLE: bool>(&mut self) -> Tally {
         let belt = self.belt_at((self.step + 1) as f64 * self.dt);
         forces::evaluate::<SHEAR, OBSTACLE>(
-            &self.fp,
+            &self.force_params,
             belt,
             self.obstacle,
             DiscView {
-                rad: &self.rad,
-                inv_d: &self.inv_d,
+                radius: &self.radius,
+                inv_diameter: &self.inv_diameter,
                 mass: &self.mass,
                 meff_belt: &self.meff_belt,
-                meff_obst: &self.meff_obst,
+                meff_obstacle: &self.meff_obstacle,
             },
             Kinematics {
                 x: &self.xs.r[0],
@@ -526,6 +449,7 @@ impl Simulation {
         )
     }
 
+    /// [`Self::forces`] of the variant chosen at setup (outside the step loop).
     fn evaluate_forces(&mut self) -> Tally {
         match (self.variant.shear, self.variant.obstacle) {
             (true, true) => self.forces::<true, true>(),
@@ -556,23 +480,33 @@ impl Simulation {
                 self.image[i] += k as i64;
             }
         }
-        self.list
-            .build(&self.xs.r[0], &self.zs.r[0], &self.rad, &self.geom);
+        self.list.build(
+            &self.xs.r[0],
+            &self.zs.r[0],
+            &self.radius,
+            &self.list_geometry,
+        );
         if n >= SORT_MIN_DISCS && self.list.builds % SORT_EVERY_BUILDS == 1 {
             self.permute_to_list_order();
-            self.list
-                .build(&self.xs.r[0], &self.zs.r[0], &self.rad, &self.geom);
+            self.list.build(
+                &self.xs.r[0],
+                &self.zs.r[0],
+                &self.radius,
+                &self.list_geometry,
+            );
         }
         Ok(())
     }
 
+    /// Reorder every per-disc vector into the list's cell order (`id` follows, so that the
+    /// original indices are kept).
     fn permute_to_list_order(&mut self) {
         let order = std::mem::take(&mut self.list.order);
-        let mut buf = std::mem::take(&mut self.scratch);
+        let mut float_buf = std::mem::take(&mut self.scratch_f64);
         let mut permute = |v: &mut Vec<f64>| {
-            buf.clear();
-            buf.extend(order.iter().map(|&o| v[o as usize]));
-            std::mem::swap(v, &mut buf);
+            float_buf.clear();
+            float_buf.extend(order.iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, &mut float_buf);
         };
         for a in [&mut self.xs, &mut self.zs] {
             for r in a.r.iter_mut() {
@@ -581,29 +515,30 @@ impl Simulation {
         }
         for v in [
             &mut self.diameter,
-            &mut self.rad,
-            &mut self.inv_d,
+            &mut self.radius,
+            &mut self.inv_diameter,
             &mut self.mass,
-            &mut self.c2m,
+            &mut self.half_dt2_over_mass,
             &mut self.meff_belt,
-            &mut self.meff_obst,
+            &mut self.meff_obstacle,
         ] {
             permute(v);
         }
-        self.scratch = buf;
-        let mut bi = std::mem::take(&mut self.scratch_i);
-        bi.clear();
-        bi.extend(order.iter().map(|&o| self.image[o as usize]));
-        std::mem::swap(&mut self.image, &mut bi);
-        bi.clear();
-        bi.extend(order.iter().map(|&o| self.id[o as usize] as i64));
-        for (dst, &v) in self.id.iter_mut().zip(&bi) {
+        self.scratch_f64 = float_buf;
+        let mut int_buf = std::mem::take(&mut self.scratch_i64);
+        int_buf.clear();
+        int_buf.extend(order.iter().map(|&o| self.image[o as usize]));
+        std::mem::swap(&mut self.image, &mut int_buf);
+        int_buf.clear();
+        int_buf.extend(order.iter().map(|&o| self.id[o as usize] as i64));
+        for (dst, &v) in self.id.iter_mut().zip(&int_buf) {
             *dst = v as u32;
         }
-        self.scratch_i = bi;
+        self.scratch_i64 = int_buf;
         self.list.order = order;
     }
 
+    /// The abort of a guard that tripped now, blaming the disc in storage `slot` if any.
     fn abort(&self, kind: AbortKind, slot: Option<usize>, value: f64) -> Abort {
         Abort {
             kind,
@@ -637,20 +572,22 @@ impl Simulation {
         }
     }
 
+    /// The step loop of one variant: predict, rebuild the list if a disc moved by half the
+    /// skin, evaluate forces, correct, book the energy, check the overlap guard.
     fn advance_impl<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
         &mut self,
         steps: u64,
     ) -> Result<(), Abort> {
-        let g_h2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
-        let limit = self.protocol.guards.max_overlap_fraction;
-        let lim2 = 0.25 * self.geom.skin * self.geom.skin;
+        let gravity_r2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
+        let overlap_limit = self.protocol.guards.max_overlap_fraction;
+        let max_drift_sq = 0.25 * self.list_geometry.skin * self.list_geometry.skin;
         for _ in 0..steps {
             let moved = predict_both::<S>(
                 &mut self.xs,
                 &mut self.zs,
                 &self.list.x_ref,
                 &self.list.z_ref,
-                lim2,
+                max_drift_sq,
             );
             if moved {
                 self.rebuild_list()?;
@@ -661,19 +598,21 @@ impl Simulation {
                 &mut self.zs,
                 &self.fx,
                 &self.fz,
-                &self.c2m,
-                g_h2,
+                &self.half_dt2_over_mass,
+                gravity_r2,
             );
             self.step += 1;
             self.total_steps += 1;
             self.ledger.add(&t);
-            self.last = t;
+            self.last_tally = t;
             self.max_overlap = self.max_overlap.max(t.max_overlap);
             self.window_overlap = self.window_overlap.max(t.max_overlap);
             // `!(a <= b)`: a NaN overlap aborts too.
-            if !(t.max_overlap <= limit) {
+            if !(t.max_overlap <= overlap_limit) {
                 return Err(self.abort(
-                    AbortKind::Overlap { limit },
+                    AbortKind::Overlap {
+                        limit: overlap_limit,
+                    },
                     Some(t.worst as usize),
                     t.max_overlap,
                 ));
@@ -697,418 +636,13 @@ impl Simulation {
             }
         }
         let ke = self.kinetic_energy();
-        let e = ke + self.gravitational_energy() + self.last.elastic;
-        self.ledger.kinetic_max = self.ledger.kinetic_max.max(ke);
-        let l = &self.ledger;
-        let residual = e - l.e0 - l.work + l.dissipated;
+        let e = ke + self.gravitational_energy() + self.last_tally.elastic;
         let floor = 1e-3 * self.n() as f64 * self.model.gravity_m_s2 * self.model.mean_diameter_m;
-        let scale = l.throughput + l.kinetic_max + floor;
-        let rel = residual / scale;
-        if rel.abs() > self.ledger.worst_relative {
-            self.ledger.worst_relative = rel.abs();
-        }
+        let rel = self.ledger.relative_residual(ke, e, floor);
         let tol = self.protocol.guards.energy_tolerance;
         if !(rel.abs() <= tol) {
             return Err(self.abort(AbortKind::EnergyBalance { tolerance: tol }, None, rel));
         }
         Ok(rel)
     }
-
-    /// Let the discs fall with the belt at rest until the mean squared velocity per disc is
-    /// below the threshold, or the time limit is reached.
-    pub fn settle(&mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<SettleOutcome, Abort> {
-        self.phase = Phase::Settle;
-        self.belt_on = false;
-        let chunk = (self.spc / self.protocol.samples_per_cycle.max(1)).max(1);
-        let max_steps = (self.protocol.settle_max_s / self.dt).ceil() as u64;
-        let mut since_report = 0;
-        loop {
-            self.advance(chunk)?;
-            self.check()?;
-            let msv = self.mean_sq_velocity();
-            since_report += chunk;
-            if since_report >= self.spc {
-                since_report = 0;
-                observer(Event::Progress(&Progress {
-                    phase: Phase::Settle,
-                    cycle: 0,
-                    cycles_total: self.protocol.transient_cycles + self.protocol.average_cycles,
-                    time_s: self.time_s(),
-                    mean_sq_velocity_m2_s2: msv,
-                }));
-            }
-            let settled = msv < self.protocol.settle_threshold_m2_s2;
-            if settled || self.step >= max_steps {
-                return Ok(SettleOutcome {
-                    settled,
-                    steps: self.step,
-                    time_s: self.time_s(),
-                    mean_sq_velocity_m2_s2: msv,
-                });
-            }
-        }
-    }
-
-    /// Take a sample into `block` and `series`.
-    fn sample(&mut self, block: Option<&mut Block>, series: &mut Series) -> Result<(), Abort> {
-        let rel = self.check()?;
-        let inv_dt = 1.0 / self.dt;
-        let (_, zb) = self.belt_position();
-        let n = self.n();
-        let mut vx_sum = 0.0;
-        let mut px = 0.0;
-        for i in 0..n {
-            let vx = self.xs.r[1][i] * inv_dt;
-            vx_sum += vx;
-            px += self.mass[i] * vx;
-        }
-        let vx_mean = vx_sum / n.max(1) as f64;
-        let ke = self.kinetic_energy();
-        series.time_s.push(self.time_s());
-        series.vx_m_s.push(vx_mean);
-        series.kinetic.push(ke);
-        series.momentum_x.push(px);
-        series.energy_residual.push(rel);
-        if let Some(b) = block {
-            let w = self.protocol.recording.bin_width_m;
-            let inv_w = 1.0 / w;
-            let nb = b.count.len();
-            for i in 0..n {
-                let h = (self.zs.r[0][i] - zb) * inv_w;
-                if h < 0.0 {
-                    b.below += 1;
-                } else if (h as usize) < nb {
-                    let k = h as usize;
-                    b.count[k] += 1.0;
-                    b.vx_bin_sum_m_s[k] += self.xs.r[1][i] * inv_dt;
-                } else {
-                    b.above += 1;
-                }
-            }
-            b.samples += 1;
-            b.vx_sum_m_s += vx_mean;
-            b.kinetic_sum += ke;
-            if self.last.belt_contacts == 0 {
-                b.airborne_samples += 1;
-            }
-        }
-        Ok(())
-    }
-
-    fn snapshot(&self, cycle: u64) -> Snapshot {
-        let n = self.n();
-        let mut s = Snapshot {
-            cycle,
-            time_s: self.time_s(),
-            belt_x_m: self.belt_position().0,
-            belt_z_m: self.belt_position().1,
-            x_m: vec![0.0; n],
-            z_m: vec![0.0; n],
-            vx_m_s: vec![0.0; n],
-            vz_m_s: vec![0.0; n],
-            diameter_m: vec![0.0; n],
-        };
-        let inv_dt = 1.0 / self.dt;
-        for i in 0..n {
-            let o = self.id[i] as usize;
-            s.x_m[o] = self.xs.r[0][i].rem_euclid(self.model.width_m);
-            s.z_m[o] = self.zs.r[0][i];
-            s.vx_m_s[o] = self.xs.r[1][i] * inv_dt;
-            s.vz_m_s[o] = self.zs.r[1][i] * inv_dt;
-            s.diameter_m[o] = self.diameter[i];
-        }
-        s
-    }
-
-    fn trajectory_frame(&self, t: &mut Trajectory) {
-        let n = self.n();
-        let mut x = vec![0.0; n];
-        let mut z = vec![0.0; n];
-        for i in 0..n {
-            let o = self.id[i] as usize;
-            x[o] = self.xs.r[0][i] + self.image[i] as f64 * self.model.width_m;
-            z[o] = self.zs.r[0][i];
-        }
-        t.time_s.push(self.time_s());
-        t.belt_z_m.push(self.belt_position().1);
-        t.x_m.push(x);
-        t.z_m.push(z);
-    }
-
-    /// The whole protocol: settle, shake through the transient, average; `observer` hears of
-    /// progress about once per belt cycle and of each block when it is complete.
-    pub fn run(mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<RunOutput, Abort> {
-        let settle = self.settle(observer)?;
-        self.start_shaking();
-        if self.protocol.initial_vx_m_s != 0.0 {
-            let v = self.protocol.initial_vx_m_s * self.dt;
-            self.xs.r[1].iter_mut().for_each(|x| *x += v);
-            self.reset_ledger();
-        }
-        let p = self.protocol.clone();
-        let spc = self.spc;
-        let total_cycles = p.transient_cycles + p.average_cycles;
-        let nsamp = p.samples_per_cycle.clamp(1, spc);
-        let sample_offsets: Vec<u64> = (0..nsamp).map(|s| s * spc / nsamp).collect();
-        let traj_every = p.recording.trajectory_every_steps.map(|e| e.clamp(1, spc));
-        let traj_cycle = total_cycles - 1;
-        let snap_cycles: Vec<u64> = if p.recording.snapshots == 0 || p.average_cycles == 0 {
-            Vec::new()
-        } else {
-            let s = u64::from(p.recording.snapshots).min(p.average_cycles);
-            let spacing = p.average_cycles / s;
-            (0..s)
-                .map(|k| total_cycles - 1 - (s - 1 - k) * spacing)
-                .collect()
-        };
-        let bins = p.recording.bin_count;
-        let mut series = Series::default();
-        let mut blocks = Vec::new();
-        let mut snapshots = Vec::new();
-        let mut trajectory = traj_every.map(|e| Trajectory {
-            every_steps: e,
-            ..Trajectory::default()
-        });
-        let mut block: Option<Block> = None;
-        let mut block_energy = (0.0, 0.0);
-
-        for cycle in 0..total_cycles {
-            let averaging = cycle >= p.transient_cycles;
-            if averaging && block.is_none() {
-                block = Some(Block::new(cycle, bins));
-                self.window_overlap = 0.0;
-                block_energy = (self.ledger.work, self.ledger.dissipated);
-                if cycle == p.transient_cycles {
-                    series.first_averaged = series.time_s.len();
-                }
-            }
-            observer(Event::Progress(&Progress {
-                phase: Phase::Shake,
-                cycle,
-                cycles_total: total_cycles,
-                time_s: self.time_s(),
-                mean_sq_velocity_m2_s2: self.mean_sq_velocity(),
-            }));
-            if snap_cycles.contains(&cycle) {
-                snapshots.push(self.snapshot(cycle));
-            }
-            // Events within the cycle: samples, and trajectory frames in the recorded cycle.
-            let base = cycle * spc;
-            let mut si = 0;
-            let mut next_traj = (cycle == traj_cycle && traj_every.is_some()).then_some(0);
-            loop {
-                let o = self.step - base;
-                if si < sample_offsets.len() && sample_offsets[si] == o {
-                    let b = if averaging { block.as_mut() } else { None };
-                    self.sample(b, &mut series)?;
-                    si += 1;
-                }
-                if let (Some(nt), Some(tr), Some(e)) = (next_traj, trajectory.as_mut(), traj_every)
-                {
-                    if nt == o {
-                        self.trajectory_frame(tr);
-                        next_traj = Some(nt + e).filter(|&v| v <= spc);
-                    }
-                }
-                if o >= spc {
-                    break;
-                }
-                let mut next = spc;
-                if si < sample_offsets.len() {
-                    next = next.min(sample_offsets[si]);
-                }
-                if let Some(nt) = next_traj {
-                    next = next.min(nt);
-                }
-                self.advance(next - o)?;
-            }
-            if let Some(b) = block.as_mut() {
-                b.cycles += 1;
-                if b.cycles == p.block_cycles || cycle + 1 == total_cycles {
-                    let mut done = block.take().unwrap_or_else(|| Block::new(cycle, bins));
-                    done.max_overlap = self.window_overlap;
-                    done.belt_work = self.ledger.work - block_energy.0;
-                    done.dissipated = self.ledger.dissipated - block_energy.1;
-                    blocks.push(done);
-                    if let Some(b) = blocks.last() {
-                        observer(Event::Block {
-                            index: blocks.len() - 1,
-                            block: b,
-                        });
-                    }
-                }
-            }
-        }
-        self.check()?;
-        Ok(RunOutput {
-            variant: self.variant,
-            dt_s: self.dt,
-            steps_per_cycle: spc,
-            settle,
-            blocks,
-            series,
-            trajectory,
-            snapshots,
-            energy: self.ledger,
-            max_overlap: self.max_overlap,
-            list_builds: self.list.builds,
-            steps: self.total_steps,
-        })
-    }
-}
-
-/// Flushes subnormal numbers to zero while alive (x86-64: MXCSR FTZ|DAZ), restoring the
-/// previous mode on drop. Gear's higher derivatives decay into subnormals during free flight,
-/// where they would slow the step several-fold; their values there are below any tolerance.
-struct FlushDenormals {
-    #[cfg(target_arch = "x86_64")]
-    saved: u32,
-}
-
-impl FlushDenormals {
-    fn new() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let mut saved: u32 = 0;
-            // SAFETY: `stmxcsr`/`ldmxcsr` read and write this thread's SSE control register
-            // through a valid pointer to a local; FTZ (bit 15) and DAZ (bit 6) change only
-            // how subnormals are treated, and the old value is restored on drop.
-            unsafe {
-                std::arch::asm!("stmxcsr [{}]", in(reg) &mut saved, options(nostack));
-                let new = saved | 0x8040;
-                std::arch::asm!("ldmxcsr [{}]", in(reg) &new, options(nostack, readonly));
-            }
-            Self { saved }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            Self {}
-        }
-    }
-}
-
-impl Drop for FlushDenormals {
-    fn drop(&mut self) {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: restores the value read in `new`.
-        unsafe {
-            std::arch::asm!("ldmxcsr [{}]", in(reg) &self.saved, options(nostack, readonly));
-        }
-    }
-}
-
-/// Checks that the kernel itself relies on (the scene layer reports them with file and key).
-fn check_model(model: &Model, protocol: &Protocol) -> Result<(), SetupError> {
-    let bad = |what: &str, reason: String| {
-        Err(SetupError::Invalid {
-            what: what.into(),
-            reason,
-        })
-    };
-    let reach = model.diameter_max_m + protocol.skin_m;
-    if !(model.width_m > 2.0 * reach) {
-        return bad(
-            "width",
-            format!(
-                "the periodic width {:.4e} m must exceed 2 (d_max + skin) = {:.4e} m",
-                model.width_m,
-                2.0 * reach
-            ),
-        );
-    }
-    if let Some(o) = model.obstacle {
-        let r = 0.5 * o.diameter_m + model.diameter_max_m + protocol.skin_m;
-        if !(model.width_m > 2.0 * r) {
-            return bad(
-                "obstacle",
-                format!(
-                    "the obstacle and its periodic image are closer than 2 (r_o + d_max + skin) \
-                     = {:.4e} m",
-                    2.0 * r
-                ),
-            );
-        }
-    }
-    if protocol.average_cycles > 0
-        && (protocol.block_cycles == 0
-            || !protocol
-                .average_cycles
-                .is_multiple_of(protocol.block_cycles))
-    {
-        return bad(
-            "block_cycles",
-            format!(
-                "{} must divide the averaging window of {} cycles",
-                protocol.block_cycles, protocol.average_cycles
-            ),
-        );
-    }
-    Ok(())
-}
-
-/// Random non-overlapping placement: a jittered square lattice of pitch `1.05 d_max`, filled
-/// from the belt up in a random order of the top row, avoiding the obstacle.
-pub fn place(model: &Model, protocol: &Protocol) -> Result<Vec<DiscInit>, SetupError> {
-    let mut rng = Rng::new(protocol.seed);
-    let n = model.count;
-    let pitch = LATTICE_PITCH * model.diameter_max_m;
-    let cols = (model.width_m / pitch).floor() as usize;
-    let capacity_rows = (protocol.fill_height_max_m / pitch).floor() as usize;
-    let fits = |slots: usize| SetupError::DoesNotFit {
-        count: n,
-        capacity: slots,
-        height_m: protocol.fill_height_max_m,
-    };
-    if cols == 0 {
-        return Err(fits(0));
-    }
-    let cell_w = model.width_m / cols as f64;
-    let half = 0.5 * model.width_m;
-    let blocked = |x: f64, z: f64| -> bool {
-        model.obstacle.is_some_and(|o| {
-            let dx = crate::math::min_image(x - o.x_m, model.width_m, half);
-            let dz = z - o.z_m;
-            let r = 0.5 * o.diameter_m + 0.75 * pitch;
-            dx * dx + dz * dz < r * r
-        })
-    };
-    let mut slots = Vec::with_capacity(n);
-    let mut row = 0;
-    while slots.len() < n {
-        if row >= capacity_rows {
-            return Err(fits(
-                slots.len() + (capacity_rows.saturating_sub(row)) * cols,
-            ));
-        }
-        let z = (row as f64 + 0.5) * pitch;
-        let mut this_row: Vec<(f64, f64)> = (0..cols)
-            .map(|c| ((c as f64 + 0.5) * cell_w, z))
-            .filter(|&(x, z)| !blocked(x, z))
-            .collect();
-        let need = n - slots.len();
-        if this_row.len() > need {
-            // Partial top row: a random subset of its sites (Fisher-Yates prefix).
-            for k in 0..need {
-                let j = k + rng.below((this_row.len() - k) as u64) as usize;
-                this_row.swap(k, j);
-            }
-            this_row.truncate(need);
-        }
-        slots.extend(this_row);
-        row += 1;
-    }
-    let mut out = Vec::with_capacity(n);
-    for &(cx, cz) in &slots {
-        let d = rng.range(model.diameter_min_m, model.diameter_max_m);
-        let jx = 0.5 * (cell_w.min(pitch) - d).max(0.0);
-        let jz = 0.5 * (pitch - d).max(0.0);
-        out.push(DiscInit {
-            diameter_m: d,
-            x_m: cx + rng.range(-jx, jx),
-            z_m: cz + rng.range(-jz, jz),
-            vx_m_s: 0.0,
-            vz_m_s: 0.0,
-        });
-    }
-    Ok(out)
 }

@@ -10,8 +10,7 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use crate::integrator::{correct_one, predict_one, values};
-use crate::model::{effective_mass, Model, Protocol, Scheme, TimeStep};
-use crate::sim::LATTICE_PITCH;
+use crate::model::{effective_mass, Model, Protocol, Scheme, TimeStep, LATTICE_PITCH};
 
 /// Spectral radius tolerance: a pure-damping map has an exact eigenvalue 1 (the neutral
 /// position mode), so "stable" means `rho <= 1 + RHO_TOL`.

@@ -11,7 +11,7 @@ const D: f64 = 1e-3;
 struct Config {
     x: Vec<f64>,
     z: Vec<f64>,
-    rad: Vec<f64>,
+    radius: Vec<f64>,
     width: f64,
 }
 
@@ -21,7 +21,7 @@ fn random_config(seed: u64, n: usize, width_d: f64, height_d: f64) -> Config {
     let mut c = Config {
         x: (0..n).map(|_| r.range(0.0, width)).collect(),
         z: (0..n).map(|_| r.range(0.0, height_d * D)).collect(),
-        rad: (0..n).map(|_| 0.5 * r.range(0.5 * D, 1.5 * D)).collect(),
+        radius: (0..n).map(|_| 0.5 * r.range(0.5 * D, 1.5 * D)).collect(),
         width,
     };
     // One runaway disc far above (exercises the clamped top row of cells).
@@ -36,7 +36,7 @@ fn brute_pairs(c: &Config, extra: f64) -> Vec<(u32, u32)> {
         for j in i + 1..n {
             let dx = min_image(c.x[j] - c.x[i], c.width, 0.5 * c.width);
             let dz = c.z[j] - c.z[i];
-            let s = c.rad[i] + c.rad[j] + extra;
+            let s = c.radius[i] + c.radius[j] + extra;
             if dx * dx + dz * dz < s * s {
                 v.push((i as u32, j as u32));
             }
@@ -58,7 +58,7 @@ fn list_contains_exactly_the_pairs_within_the_cutoff() {
         list.build(
             &c.x,
             &c.z,
-            &c.rad,
+            &c.radius,
             &ListGeometry {
                 width: c.width,
                 skin,
@@ -94,22 +94,22 @@ fn forces_from_the_list_equal_brute_force() {
     let mut r = Rng::new(8);
     let vx: Vec<f64> = (0..n).map(|_| r.range(-1e-6, 1e-6)).collect();
     let vz: Vec<f64> = (0..n).map(|_| r.range(-1e-6, 1e-6)).collect();
-    let mass: Vec<f64> = c.rad.iter().map(|r| (2.0 * r / D).powi(2)).collect();
-    let inv_d: Vec<f64> = c.rad.iter().map(|r| 0.5 / r).collect();
+    let mass: Vec<f64> = c.radius.iter().map(|r| (2.0 * r / D).powi(2)).collect();
+    let inv_d: Vec<f64> = c.radius.iter().map(|r| 0.5 / r).collect();
     let meff_belt: Vec<f64> = mass.iter().map(|m| m / (m + 1.0)).collect();
     let p = ForceParams {
-        k: 1e7,
-        gn_h: 500.0 / 1.25e-5,
-        gs_h: 500.0 / 1.25e-5,
+        stiffness: 1e7,
+        damping_normal_over_dt: 500.0 / 1.25e-5,
+        damping_shear_over_dt: 500.0 / 1.25e-5,
         width: c.width,
-        half: 0.5 * c.width,
+        half_width: 0.5 * c.width,
         inv_d_mean: 1.0 / D,
     };
     let mut list = VerletList::with_capacity(n);
     list.build(
         &c.x,
         &c.z,
-        &c.rad,
+        &c.radius,
         &ListGeometry {
             width: c.width,
             skin: 0.4 * D,
@@ -118,11 +118,11 @@ fn forces_from_the_list_equal_brute_force() {
         },
     );
     let view = DiscView {
-        rad: &c.rad,
-        inv_d: &inv_d,
+        radius: &c.radius,
+        inv_diameter: &inv_d,
         mass: &mass,
         meff_belt: &meff_belt,
-        meff_obst: &meff_belt,
+        meff_obstacle: &meff_belt,
     };
     let kin = Kinematics {
         x: &c.x,
@@ -132,8 +132,8 @@ fn forces_from_the_list_equal_brute_force() {
     };
     let belt = BeltState {
         z: 2.0 * D,
-        vx_h: 1e-7,
-        vz_h: -1e-7,
+        vx_dt: 1e-7,
+        vz_dt: -1e-7,
     };
     let (mut fx, mut fz) = (vec![0.0; n], vec![0.0; n]);
     let t_list = forces::evaluate::<true, false>(

@@ -1,0 +1,336 @@
+//! The run protocol on a [`Simulation`]: settle with the belt at rest, shake through the
+//! transient, average over the window in blocks of whole cycles, with samples, snapshots and
+//! one cycle of trajectories on the way, and what a run reports while it goes and at its end.
+
+use serde::{Deserialize, Serialize};
+
+use super::{Simulation, Variant};
+use crate::error::{Abort, Phase};
+use crate::ledger::EnergyLedger;
+use crate::observe::{Block, Series, Snapshot, Trajectory};
+
+/// How settling ended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SettleOutcome {
+    /// Whether the mean squared velocity dropped below the threshold.
+    pub settled: bool,
+    /// Steps spent settling.
+    pub steps: u64,
+    /// Time spent settling (s).
+    pub time_s: f64,
+    /// Mean squared velocity per disc at the end (m^2/s^2).
+    pub mean_sq_velocity_m2_s2: f64,
+}
+
+/// Progress report, sent once per belt cycle while shaking and about as often while settling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Current phase.
+    pub phase: Phase,
+    /// Shaking cycles done (0 while settling).
+    pub cycle: u64,
+    /// Shaking cycles in the run (transient and averaging window).
+    pub cycles_total: u64,
+    /// Simulated time in the phase (s).
+    pub time_s: f64,
+    /// Mean squared velocity per disc (m^2/s^2).
+    pub mean_sq_velocity_m2_s2: f64,
+}
+
+/// What a run reports while it goes: progress about once per belt cycle, and each block of the
+/// averaging window as soon as it is complete.
+#[derive(Clone, Copy, Debug)]
+pub enum Event<'a> {
+    /// Progress.
+    Progress(&'a Progress),
+    /// Block `index` of the averaging window is complete.
+    Block {
+        /// Index in the averaging window.
+        index: usize,
+        /// The block.
+        block: &'a Block,
+    },
+}
+
+/// Everything a finished run produced.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunOutput {
+    /// Kernel variant that ran.
+    pub variant: Variant,
+    /// Time step (s).
+    pub dt_s: f64,
+    /// Steps per belt cycle.
+    pub steps_per_cycle: u64,
+    /// Settling.
+    pub settle: SettleOutcome,
+    /// Blocks of the averaging window, in order.
+    pub blocks: Vec<Block>,
+    /// Per-sample series of the shaking phase.
+    pub series: Series,
+    /// One cycle of trajectories, if requested.
+    pub trajectory: Option<Trajectory>,
+    /// Snapshots, if requested.
+    pub snapshots: Vec<Snapshot>,
+    /// Energy ledger of the shaking phase.
+    pub energy: EnergyLedger,
+    /// Largest overlap / smaller diameter in the shaking phase (dimensionless).
+    pub max_overlap: f64,
+    /// Neighbour-list builds.
+    pub list_builds: u64,
+    /// Steps in all (settling and shaking).
+    pub steps: u64,
+}
+
+impl Simulation {
+    /// Let the discs fall with the belt at rest until the mean squared velocity per disc is
+    /// below the threshold, or the time limit is reached.
+    pub fn settle(&mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<SettleOutcome, Abort> {
+        self.phase = Phase::Settle;
+        self.belt_on = false;
+        let chunk = (self.steps_per_cycle / self.protocol.samples_per_cycle.max(1)).max(1);
+        let max_steps = (self.protocol.settle_max_s / self.dt).ceil() as u64;
+        let mut since_report = 0;
+        loop {
+            self.advance(chunk)?;
+            self.check()?;
+            let mean_sq_velocity = self.mean_sq_velocity();
+            since_report += chunk;
+            if since_report >= self.steps_per_cycle {
+                since_report = 0;
+                observer(Event::Progress(&Progress {
+                    phase: Phase::Settle,
+                    cycle: 0,
+                    cycles_total: self.protocol.transient_cycles + self.protocol.average_cycles,
+                    time_s: self.time_s(),
+                    mean_sq_velocity_m2_s2: mean_sq_velocity,
+                }));
+            }
+            let settled = mean_sq_velocity < self.protocol.settle_threshold_m2_s2;
+            if settled || self.step >= max_steps {
+                return Ok(SettleOutcome {
+                    settled,
+                    steps: self.step,
+                    time_s: self.time_s(),
+                    mean_sq_velocity_m2_s2: mean_sq_velocity,
+                });
+            }
+        }
+    }
+
+    /// Take a sample into `block` (in the averaging window) and `series`, after checking the
+    /// guards.
+    fn sample(&mut self, block: Option<&mut Block>, series: &mut Series) -> Result<(), Abort> {
+        let rel = self.check()?;
+        let inv_dt = 1.0 / self.dt;
+        let (_, belt_z) = self.belt_position();
+        let n = self.n();
+        let mut vx_sum = 0.0;
+        let mut px = 0.0;
+        for i in 0..n {
+            let vx = self.xs.r[1][i] * inv_dt;
+            vx_sum += vx;
+            px += self.mass[i] * vx;
+        }
+        let vx_mean = vx_sum / n.max(1) as f64;
+        let ke = self.kinetic_energy();
+        series.time_s.push(self.time_s());
+        series.vx_m_s.push(vx_mean);
+        series.kinetic.push(ke);
+        series.momentum_x.push(px);
+        series.energy_residual.push(rel);
+        if let Some(b) = block {
+            let inv_bin_width = 1.0 / self.protocol.recording.bin_width_m;
+            let bins = b.count.len();
+            for i in 0..n {
+                // Height above the belt in bins.
+                let height = (self.zs.r[0][i] - belt_z) * inv_bin_width;
+                if height < 0.0 {
+                    b.below += 1;
+                } else if (height as usize) < bins {
+                    let k = height as usize;
+                    b.count[k] += 1.0;
+                    b.vx_bin_sum_m_s[k] += self.xs.r[1][i] * inv_dt;
+                } else {
+                    b.above += 1;
+                }
+            }
+            b.samples += 1;
+            b.vx_sum_m_s += vx_mean;
+            b.kinetic_sum += ke;
+            if self.last_tally.belt_contacts == 0 {
+                b.airborne_samples += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Positions, velocities and diameters now, discs in their original order.
+    fn snapshot(&self, cycle: u64) -> Snapshot {
+        let n = self.n();
+        let mut s = Snapshot {
+            cycle,
+            time_s: self.time_s(),
+            belt_x_m: self.belt_position().0,
+            belt_z_m: self.belt_position().1,
+            x_m: vec![0.0; n],
+            z_m: vec![0.0; n],
+            vx_m_s: vec![0.0; n],
+            vz_m_s: vec![0.0; n],
+            diameter_m: vec![0.0; n],
+        };
+        let inv_dt = 1.0 / self.dt;
+        for i in 0..n {
+            let disc = self.id[i] as usize;
+            s.x_m[disc] = self.xs.r[0][i].rem_euclid(self.model.width_m);
+            s.z_m[disc] = self.zs.r[0][i];
+            s.vx_m_s[disc] = self.xs.r[1][i] * inv_dt;
+            s.vz_m_s[disc] = self.zs.r[1][i] * inv_dt;
+            s.diameter_m[disc] = self.diameter[i];
+        }
+        s
+    }
+
+    /// Append the current (unwrapped) positions to `t`.
+    fn trajectory_frame(&self, t: &mut Trajectory) {
+        let n = self.n();
+        let mut x = vec![0.0; n];
+        let mut z = vec![0.0; n];
+        for i in 0..n {
+            let disc = self.id[i] as usize;
+            x[disc] = self.xs.r[0][i] + self.image[i] as f64 * self.model.width_m;
+            z[disc] = self.zs.r[0][i];
+        }
+        t.time_s.push(self.time_s());
+        t.belt_z_m.push(self.belt_position().1);
+        t.x_m.push(x);
+        t.z_m.push(z);
+    }
+
+    /// The whole protocol: settle, shake through the transient, average; `observer` hears of
+    /// progress about once per belt cycle and of each block when it is complete.
+    pub fn run(mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<RunOutput, Abort> {
+        let settle = self.settle(observer)?;
+        self.start_shaking();
+        if self.protocol.initial_vx_m_s != 0.0 {
+            let v = self.protocol.initial_vx_m_s * self.dt;
+            self.xs.r[1].iter_mut().for_each(|x| *x += v);
+            self.reset_ledger();
+        }
+        let p = self.protocol.clone();
+        let steps_per_cycle = self.steps_per_cycle;
+        let total_cycles = p.transient_cycles + p.average_cycles;
+        let samples = p.samples_per_cycle.clamp(1, steps_per_cycle);
+        let sample_offsets: Vec<u64> = (0..samples)
+            .map(|s| s * steps_per_cycle / samples)
+            .collect();
+        let trajectory_every = p
+            .recording
+            .trajectory_every_steps
+            .map(|e| e.clamp(1, steps_per_cycle));
+        let trajectory_cycle = total_cycles - 1;
+        let snapshot_cycles: Vec<u64> = if p.recording.snapshots == 0 || p.average_cycles == 0 {
+            Vec::new()
+        } else {
+            let s = u64::from(p.recording.snapshots).min(p.average_cycles);
+            let spacing = p.average_cycles / s;
+            (0..s)
+                .map(|k| total_cycles - 1 - (s - 1 - k) * spacing)
+                .collect()
+        };
+        let bins = p.recording.bin_count;
+        let mut series = Series::default();
+        let mut blocks = Vec::new();
+        let mut snapshots = Vec::new();
+        let mut trajectory = trajectory_every.map(|e| Trajectory {
+            every_steps: e,
+            ..Trajectory::default()
+        });
+        let mut block: Option<Block> = None;
+        let mut block_energy = (0.0, 0.0);
+
+        for cycle in 0..total_cycles {
+            let averaging = cycle >= p.transient_cycles;
+            if averaging && block.is_none() {
+                block = Some(Block::new(cycle, bins));
+                self.window_overlap = 0.0;
+                block_energy = (self.ledger.work, self.ledger.dissipated);
+                if cycle == p.transient_cycles {
+                    series.first_averaged = series.time_s.len();
+                }
+            }
+            observer(Event::Progress(&Progress {
+                phase: Phase::Shake,
+                cycle,
+                cycles_total: total_cycles,
+                time_s: self.time_s(),
+                mean_sq_velocity_m2_s2: self.mean_sq_velocity(),
+            }));
+            if snapshot_cycles.contains(&cycle) {
+                snapshots.push(self.snapshot(cycle));
+            }
+            // Events within the cycle: samples, and trajectory frames in the recorded cycle.
+            let base = cycle * steps_per_cycle;
+            let mut next_sample = 0;
+            let mut next_frame =
+                (cycle == trajectory_cycle && trajectory_every.is_some()).then_some(0);
+            loop {
+                let offset = self.step - base;
+                if next_sample < sample_offsets.len() && sample_offsets[next_sample] == offset {
+                    let b = if averaging { block.as_mut() } else { None };
+                    self.sample(b, &mut series)?;
+                    next_sample += 1;
+                }
+                if let (Some(frame), Some(traj), Some(e)) =
+                    (next_frame, trajectory.as_mut(), trajectory_every)
+                {
+                    if frame == offset {
+                        self.trajectory_frame(traj);
+                        next_frame = Some(frame + e).filter(|&v| v <= steps_per_cycle);
+                    }
+                }
+                if offset >= steps_per_cycle {
+                    break;
+                }
+                let mut next = steps_per_cycle;
+                if next_sample < sample_offsets.len() {
+                    next = next.min(sample_offsets[next_sample]);
+                }
+                if let Some(frame) = next_frame {
+                    next = next.min(frame);
+                }
+                self.advance(next - offset)?;
+            }
+            if let Some(b) = block.as_mut() {
+                b.cycles += 1;
+                if b.cycles == p.block_cycles || cycle + 1 == total_cycles {
+                    let mut done = block.take().unwrap_or_else(|| Block::new(cycle, bins));
+                    done.max_overlap = self.window_overlap;
+                    done.belt_work = self.ledger.work - block_energy.0;
+                    done.dissipated = self.ledger.dissipated - block_energy.1;
+                    blocks.push(done);
+                    if let Some(b) = blocks.last() {
+                        observer(Event::Block {
+                            index: blocks.len() - 1,
+                            block: b,
+                        });
+                    }
+                }
+            }
+        }
+        self.check()?;
+        Ok(RunOutput {
+            variant: self.variant,
+            dt_s: self.dt,
+            steps_per_cycle,
+            settle,
+            blocks,
+            series,
+            trajectory,
+            snapshots,
+            energy: self.ledger,
+            max_overlap: self.max_overlap,
+            list_builds: self.list.builds,
+            steps: self.total_steps,
+        })
+    }
+}

@@ -1,0 +1,354 @@
+//! The schema of a scene file: one serde struct per TOML table, every key with its unit in
+//! its name and the paper's value as its default; unknown keys are rejected.
+
+use beltsim_physics as phys;
+use serde::{Deserialize, Serialize};
+
+/// `[scene]`: naming.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Meta {
+    /// Short name, used in output folders and plots.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+}
+
+/// `[particles]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Particles {
+    /// Number of discs N (default 200).
+    pub count: usize,
+    /// The mean diameter `<d>` in metres (default 1e-3), the unit of every `_d` key.
+    pub mean_diameter_m: f64,
+    /// Smallest diameter in `<d>` (default 0.5).
+    pub diameter_min_d: f64,
+    /// Largest diameter in `<d>` (default 1.5); `(min + max) / 2` must be 1.
+    pub diameter_max_d: f64,
+    /// Mass exponent p in `m_i = <m> (d_i/<d>)^p` (default 2: discs; 3: spheres).
+    pub mass_exponent: f64,
+}
+
+impl Default for Particles {
+    fn default() -> Self {
+        Self {
+            count: 200,
+            mean_diameter_m: 1e-3,
+            diameter_min_d: 0.5,
+            diameter_max_d: 1.5,
+            mass_exponent: 2.0,
+        }
+    }
+}
+
+/// `[box]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BoxSpec {
+    /// Periodic width L in `<d>` (default 20).
+    pub width_d: f64,
+    /// Gravity g in m/s^2 (default 10).
+    pub gravity_m_s2: f64,
+}
+
+impl Default for BoxSpec {
+    fn default() -> Self {
+        Self {
+            width_d: 20.0,
+            gravity_m_s2: 10.0,
+        }
+    }
+}
+
+/// Belt wall mass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallMass {
+    /// `<m>` (default).
+    Mean,
+    /// Infinite.
+    Infinite,
+}
+
+/// `[belt]`: eq. 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BeltSpec {
+    /// Frequency f in Hz (default 40).
+    pub frequency_hz: f64,
+    /// Vertical amplitude A_z in `<d>` (default 1).
+    pub amplitude_z_d: f64,
+    /// Angle alpha = atan(A_z/A_x) in rad, in (0, pi/2] (default pi/4). Give either this or
+    /// `amplitude_x_d`.
+    pub angle_rad: Option<f64>,
+    /// Horizontal amplitude A_x in `<d>`, instead of `angle_rad`.
+    pub amplitude_x_d: Option<f64>,
+    /// Mass of the belt's virtual disc: "mean" (`<m>`, default) or "infinite".
+    pub wall_mass: WallMass,
+}
+
+impl Default for BeltSpec {
+    fn default() -> Self {
+        Self {
+            frequency_hz: 40.0,
+            amplitude_z_d: 1.0,
+            angle_rad: None,
+            amplitude_x_d: None,
+            wall_mass: WallMass::Mean,
+        }
+    }
+}
+
+/// How the damping constants "in units of g" are read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DampingUnits {
+    /// SI reading (default): `50 g` is `50 * 10 = 500` 1/s.
+    GSi,
+    /// `50 g` read as `50 sqrt(g/<d>)` 1/s (5000 1/s at the defaults).
+    SqrtGOverD,
+}
+
+/// `[contact]`: eqs. 2-4.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactSpec {
+    /// Spring constant Y in units of `g <m> / <d>` (default 1000).
+    pub stiffness_g_m_per_d: f64,
+    /// Normal dissipation gamma in units of g (default 50), see `damping_units`.
+    pub damping_normal_g: f64,
+    /// Shear friction gamma_s in units of g (default 50).
+    pub damping_shear_g: f64,
+    /// Reading of "units of g" (default "g-si").
+    pub damping_units: DampingUnits,
+}
+
+impl Default for ContactSpec {
+    fn default() -> Self {
+        Self {
+            stiffness_g_m_per_d: 1000.0,
+            damping_normal_g: 50.0,
+            damping_shear_g: 50.0,
+            damping_units: DampingUnits::GSi,
+        }
+    }
+}
+
+/// Obstacle mass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObstacleMass {
+    /// From its diameter with the bead density (default).
+    FromDiameter,
+    /// Infinite.
+    Infinite,
+}
+
+/// `[obstacle]`: present only when the table is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Diameter d_o in `<d>` (the paper: 0.1 to 2.5).
+    pub diameter_d: f64,
+    /// Centre x in `<d>` (default L/2).
+    #[serde(default)]
+    pub x_d: Option<f64>,
+    /// Centre z in `<d>`, lab frame (default A_z).
+    #[serde(default)]
+    pub z_d: Option<f64>,
+    /// Mass: "from-diameter" (default) or "infinite".
+    #[serde(default = "default_obstacle_mass")]
+    pub mass: ObstacleMass,
+}
+
+fn default_obstacle_mass() -> ObstacleMass {
+    ObstacleMass::FromDiameter
+}
+
+/// Integration scheme.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SchemeSpec {
+    /// Gear 6-value (default).
+    Gear6,
+    /// Gear 5-value.
+    Gear5,
+    /// Velocity Verlet.
+    Verlet,
+}
+
+/// `dt_s`: a number of seconds, "paper" or "auto".
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum DtSpec {
+    /// Seconds.
+    Seconds(f64),
+    /// "paper" or "auto".
+    Named(DtName),
+}
+
+/// Named time steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DtName {
+    /// 1/(2000 f).
+    Paper,
+    /// Chosen at setup from the contact time and the stability bound.
+    Auto,
+}
+
+/// `[integrator]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegratorSpec {
+    /// "gear6" (default), "gear5" or "verlet".
+    pub scheme: SchemeSpec,
+    /// Time step: seconds, "paper" (1/(2000 f), default) or "auto". A number is rounded
+    /// down to a whole number of steps per belt cycle.
+    pub dt_s: DtSpec,
+    /// Steps per shortest contact that "auto" aims for (default 50).
+    pub steps_per_contact: f64,
+    /// Fraction of the stability bound "auto" may use (default 0.5).
+    pub auto_stability_fraction: f64,
+    /// Contacts adding up along one line in the stability check (default 2).
+    pub coordination: f64,
+    /// Dashpots adding up on one disc in the pure-damping bound of the stability check
+    /// (default 4.5: a triangular packing of equal discs).
+    pub damping_coordination: f64,
+    /// Refuse a dt past the stability bound (default true).
+    pub check_stability: bool,
+}
+
+impl Default for IntegratorSpec {
+    fn default() -> Self {
+        Self {
+            scheme: SchemeSpec::Gear6,
+            dt_s: DtSpec::Named(DtName::Paper),
+            steps_per_contact: 50.0,
+            auto_stability_fraction: 0.5,
+            coordination: phys::Guards::default().coordination,
+            damping_coordination: phys::Guards::default().damping_coordination,
+            check_stability: true,
+        }
+    }
+}
+
+/// `[protocol]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProtocolSpec {
+    /// Random seed of the placement and the diameters (default 1).
+    pub seed: u64,
+    /// Settling ends when the mean squared velocity per disc drops below this, in `g <d>`
+    /// (default 1e-4, i.e. 1e-6 m^2/s^2 at the defaults).
+    pub settle_threshold_g_d: f64,
+    /// Longest settling time in s (default 5); past it the run goes on and says so.
+    pub settle_max_s: f64,
+    /// Cycles discarded (default 45 = the paper's 9e4 steps).
+    pub transient_cycles: u64,
+    /// Cycles averaged (default 45).
+    pub average_cycles: u64,
+    /// Cycles per block of the block averages (default 1).
+    pub block_cycles: u64,
+    /// Samples per cycle, evenly spread over the phase (default 100).
+    pub samples_per_cycle: u64,
+    /// Horizontal velocity given to every disc when the shaking starts, m/s (default 0).
+    pub initial_vx_m_s: f64,
+    /// Verlet-list skin in `<d>` (default 0.4).
+    pub skin_d: f64,
+    /// Height the random placement may fill, in `<d>` (default 1000).
+    pub fill_height_max_d: f64,
+}
+
+impl Default for ProtocolSpec {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            settle_threshold_g_d: 1e-4,
+            settle_max_s: 5.0,
+            transient_cycles: 45,
+            average_cycles: 45,
+            block_cycles: 1,
+            samples_per_cycle: 100,
+            initial_vx_m_s: 0.0,
+            skin_d: 0.4,
+            fill_height_max_d: 1000.0,
+        }
+    }
+}
+
+/// `[output]`: what to record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    /// Profile bin width in `<d>` (default 1).
+    pub bin_width_d: f64,
+    /// Number of bins from the belt up (default 30).
+    pub bin_count: usize,
+    /// Record one steady cycle of trajectories (default false).
+    pub trajectory: bool,
+    /// Steps between trajectory frames (default 50).
+    pub trajectory_every_steps: u64,
+    /// Snapshots at cycle starts over the averaging window (default 1).
+    pub snapshots: u32,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self {
+            bin_width_d: 1.0,
+            bin_count: 30,
+            trajectory: false,
+            trajectory_every_steps: 50,
+            snapshots: 1,
+        }
+    }
+}
+
+/// `[guards]`: runtime aborts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuardSpec {
+    /// Largest overlap / smaller diameter (default 0.9).
+    pub max_overlap_fraction: f64,
+    /// Largest energy-balance residual / energy throughput (default 0.05).
+    pub energy_tolerance: f64,
+}
+
+impl Default for GuardSpec {
+    fn default() -> Self {
+        let g = phys::Guards::default();
+        Self {
+            max_overlap_fraction: g.max_overlap_fraction,
+            energy_tolerance: g.energy_tolerance,
+        }
+    }
+}
+
+/// A whole scene file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scene {
+    /// `[scene]`
+    pub scene: Meta,
+    /// `[particles]`
+    pub particles: Particles,
+    /// `[box]`
+    #[serde(rename = "box")]
+    pub box_: BoxSpec,
+    /// `[belt]`
+    pub belt: BeltSpec,
+    /// `[contact]`
+    pub contact: ContactSpec,
+    /// `[obstacle]`
+    pub obstacle: Option<ObstacleSpec>,
+    /// `[integrator]`
+    pub integrator: IntegratorSpec,
+    /// `[protocol]`
+    pub protocol: ProtocolSpec,
+    /// `[output]`
+    pub output: OutputSpec,
+    /// `[guards]`
+    pub guards: GuardSpec,
+}
