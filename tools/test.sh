@@ -20,6 +20,9 @@ if echo "$tree" | grep -Eq "$forbidden"; then
 fi
 echo "ok: $(echo "$tree" | wc -l) crates in its tree, none of them forbidden"
 
+echo "== one job per module: no import circle, no source file over 700 lines"
+python3 tools/module_graph.py
+
 echo "== cargo test --workspace"
 cargo test --workspace --locked
 

@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use beltsim_physics::{Model, Protocol, Scheme, Simulation};
+use beltsim_stats::median;
 use serde::Serialize;
 
 #[derive(Clone, Debug)]
@@ -68,11 +69,6 @@ fn sim_builds(sim: &Simulation) -> u64 {
     sim.list_builds()
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Run cases in lock-step (one repetition of each in turn) and measure each.
 fn measure_group(cases: &[Case], quick: bool) -> Result<Vec<Measurement>> {
     let mut sims = cases
@@ -100,7 +96,7 @@ fn measure_group(cases: &[Case], quick: bool) -> Result<Vec<Measurement>> {
         .zip(sims.iter())
         .enumerate()
         .map(|(k, (c, sim))| {
-            let r = median(&mut rates[k]);
+            let r = median(&rates[k]);
             Measurement {
                 name: c.name.to_string(),
                 n: c.n,
@@ -216,42 +212,6 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     }
     if let Some(r) = ratio("no-shear-stripped", "no-shear-full-loop") {
         println!("gamma_s = 0 scene, stripped / full shear loop speed: {r:.3}");
-    }
-    Ok(())
-}
-
-/// `bench --telemetry` / `--scaling`.
-pub fn run_ensemble(json: bool, quick: bool, telemetry: bool, scaling: bool) -> Result<()> {
-    let mut out = serde_json::Map::new();
-    if telemetry {
-        let t = crate::bench_telemetry::telemetry(quick)?;
-        if !json {
-            println!(
-                "telemetry: {} messages; send {:.0} ns each; aggregator {:.3e} messages/s; \
-                 paper-scene cycle {:.2} ms, {} messages per cycle: worker overhead {:.4}%",
-                t.messages,
-                t.send_ns,
-                t.aggregator_messages_per_s,
-                t.cycle_ns * 1e-6,
-                t.messages_per_cycle,
-                100.0 * t.worker_overhead
-            );
-        }
-        out.insert("telemetry".into(), serde_json::to_value(&t)?);
-    }
-    if scaling {
-        let s = crate::bench_telemetry::scaling(quick)?;
-        if !json {
-            println!(
-                "scaling: {} runs, one worker {:.2} s, two workers {:.2} s: throughput x{:.3}; \
-                 fixed cost of a study {:.2} s, steady throughput x{:.3}",
-                s.runs, s.one_worker_s, s.two_workers_s, s.speedup, s.fixed_s, s.steady_speedup
-            );
-        }
-        out.insert("scaling".into(), serde_json::to_value(&s)?);
-    }
-    if json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
     }
     Ok(())
 }

@@ -2,23 +2,22 @@
 
 use std::path::Path;
 
-use anyhow::Result;
 use beltsim_scene::Scene;
 
-use crate::Failure;
+use crate::error::{AnalysisError, AnalysisResult};
 
-/// Load and validate a scene; scene errors become [`Failure::Input`].
-pub fn load(path: &Path, set: &[String]) -> Result<Scene> {
-    Ok(Scene::load(path, set)
-        .map_err(|e| Failure::Input(e.to_string()))?
-        .scene)
+/// Load and validate a scene; scene errors become [`AnalysisError::Input`].
+pub fn load(path: &Path, set: &[String]) -> AnalysisResult<Scene> {
+    Ok(Scene::load(path, set)?.scene)
 }
 
 /// Estimated wall time (s) of a run at the measured speed of this kernel on a 2-core machine
 /// (about 4e7 particle-steps per second for the paper's scene, one thread).
 pub const PARTICLE_STEPS_PER_S: f64 = 4e7;
 
-pub fn run(path: &Path, set: &[String]) -> Result<()> {
+/// Print the scene's derived numbers; a scene that fails validation or its stability check
+/// is [`AnalysisError::Input`].
+pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
     let scene = load(path, set)?;
     let file = path.display().to_string();
     let (model, protocol) = scene.to_kernel();
@@ -73,7 +72,7 @@ pub fn run(path: &Path, set: &[String]) -> Result<()> {
             let mut p = protocol.clone();
             p.guards.check_stability = false;
             beltsim_physics::stability::analyze(&model, &p)
-                .map_err(|e| Failure::Input(e.to_string()))?
+                .map_err(|e| AnalysisError::Input(e.to_string()))?
         }
     };
     println!(
@@ -148,6 +147,6 @@ pub fn run(path: &Path, set: &[String]) -> Result<()> {
             println!("ok");
             Ok(())
         }
-        Err(e) => Err(Failure::Input(e.to_string()).into()),
+        Err(e) => Err(AnalysisError::Input(e.to_string())),
     }
 }

@@ -18,13 +18,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
-use crate::aggregator::{self, Counters};
-use crate::partial::{self, add_counters, Partial, Share, PARTIALS_DIR};
+use beltsim_stats::Running;
+use beltsim_study::{load_plan, plan_digest, Plan, Share, PLAN_FILE};
+use beltsim_telemetry::Counters;
+
+use crate::figures::study_figures;
+use crate::partial::{self, Partial, PARTIALS_DIR};
+use crate::point_stats::{Contribution, PointStats};
+use crate::record::RunRecord;
 use crate::recorder::Recorder;
 use crate::results::{self, Results};
-use crate::stats::{Contribution, PointStats, RunRecord};
-use crate::study::Plan;
-use beltsim_stats::Running;
+use crate::study_log::log_finished;
 
 /// Largest relative difference allowed between the tasks' statistics merged with
 /// [`PointStats::merge`] and those rebuilt from the runs' contributions in run order (merging
@@ -45,7 +49,7 @@ pub struct Incomplete {
 
 /// What `beltsim aggregate` found and wrote.
 #[derive(Debug)]
-pub struct Aggregated {
+pub struct Merged {
     /// Output folder.
     pub dir: PathBuf,
     /// The results written.
@@ -62,7 +66,7 @@ pub struct Aggregated {
     pub max_rel_diff_merge: f64,
 }
 
-impl Aggregated {
+impl Merged {
     /// Whether every run of the study has a record or failed after its retries.
     pub fn complete(&self) -> bool {
         self.incomplete.is_empty()
@@ -98,7 +102,7 @@ pub fn load_partials(dir: &Path, plan: &Plan) -> Result<Vec<Partial>> {
             pdir.display()
         );
     }
-    let digest = partial::plan_digest(dir)?;
+    let digest = plan_digest(dir)?;
     let mut out: Vec<(PathBuf, Partial)> = Vec::new();
     let mut owner: BTreeMap<u32, PathBuf> = BTreeMap::new();
     for path in paths {
@@ -109,7 +113,7 @@ pub fn load_partials(dir: &Path, plan: &Plan) -> Result<Vec<Partial>> {
                 "{name}: partial aggregate of another plan (study `{}`, plan digest {:016x}; {} has digest {digest:016x})",
                 p.study,
                 p.plan_digest,
-                dir.join(crate::PLAN_FILE).display()
+                dir.join(PLAN_FILE).display()
             );
         }
         if let Some((first, q)) = out.first() {
@@ -209,8 +213,8 @@ pub fn max_rel_diff(a: &[PointStats], b: &[PointStats]) -> f64 {
 }
 
 /// Merge the partial aggregates of `dir` and write the study's results, plots and `study.rrd`.
-pub fn aggregate(dir: &Path) -> Result<Aggregated> {
-    let plan = crate::load_plan(dir)?;
+pub fn merge_partials(dir: &Path) -> Result<Merged> {
+    let plan = load_plan(dir)?;
     let partials = load_partials(dir, &plan)?;
     let count = partials.first().map_or(1, |p| p.share.count).max(1);
     // Merge in task order.
@@ -225,10 +229,7 @@ pub fn aggregate(dir: &Path) -> Result<Aggregated> {
         contributions.extend(&p.contributions);
         failed.extend(&p.failed);
         if let Some(c) = &p.telemetry {
-            telemetry = Some(match &telemetry {
-                Some(t) => add_counters(t, c),
-                None => c.clone(),
-            });
+            *telemetry.get_or_insert_with(Counters::default) += c;
         }
     }
     failed.sort_unstable();
@@ -306,14 +307,14 @@ pub fn aggregate(dir: &Path) -> Result<Aggregated> {
         study: plan.name.clone(),
         axes: plan.axes.clone(),
         seeds: plan.seeds,
-        rows: results::rows(&plan, &stats, 1.0),
+        rows: results::rows(&plan, &stats),
         runs,
         failed_runs: failed.clone(),
         missing_runs: missing,
         telemetry: telemetry.as_ref().map(serde_json::to_value).transpose()?,
     };
     results::write(dir, &plan, &out)?;
-    aggregator::plots(dir, &plan, &stats)?;
+    study_figures(dir, &plan, &stats)?;
     // The recording: what a local study's aggregator logs by its end, from the records and the
     // merged statistics (the per-task live recordings stay in partials/).
     let rec = Recorder::open(&dir.join("study.rrd"), &plan.name, None)?;
@@ -324,25 +325,16 @@ pub fn aggregate(dir: &Path) -> Result<Aggregated> {
         }
     }
     let c = telemetry.clone().unwrap_or_default();
-    aggregator::log_finished(
+    log_finished(
         &rec,
         &plan,
         dir,
         &done,
         stats,
-        &[
-            ("runs_done", done.len() as f64),
-            ("runs_failed", failed.len() as f64),
-            ("messages_accepted", c.accepted as f64),
-            ("messages_lost", c.lost as f64),
-            (
-                "messages_dropped",
-                (c.foreign + c.malformed + c.stale) as f64,
-            ),
-        ],
+        &Recorder::study_counters(done.len(), failed.len(), &c),
     )?;
     rec.finish()?;
-    Ok(Aggregated {
+    Ok(Merged {
         dir: dir.to_path_buf(),
         results: out,
         tasks: count,

@@ -7,7 +7,7 @@
 //! statistics of the share's runs ([`PointStats`], computed from the run records as a local study
 //! computes them), what each run contributes to them ([`Contribution`]), the run ids covered, its
 //! failed and missing runs, its telemetry counters, and the identity of the plan (a digest of
-//! `plan.json`). `beltsim aggregate` ([`crate::aggregate`]) merges them.
+//! `plan.json`). `beltsim aggregate` ([`crate::merge`]) merges them.
 //!
 //! Files of share `K` in the output folder: `telemetry-task-K.json` (its telemetry identity, for
 //! the clean-up of a killed task), `partials/task-NNNN.rrd` (its live Rerun recording) and
@@ -18,10 +18,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::aggregator::Counters;
-use crate::results::{self, write_atomic, Results};
-use crate::stats::{Contribution, PointStats, RunRecord};
-use crate::study::Plan;
+use beltsim_study::{plan_digest, Plan, Share};
+use beltsim_telemetry::Counters;
+
+use crate::atomic::write_atomic;
+use crate::point_stats::{Contribution, PointStats};
+use crate::record::RunRecord;
+use crate::results::{self, Results};
 
 /// Format version of the partial aggregates (2: the runs covered are those of the
 /// contributions, no longer a list of their own).
@@ -29,45 +32,6 @@ pub const PARTIAL_VERSION: u32 = 2;
 
 /// Folder of the partial aggregates and the per-task recordings, in a study's output folder.
 pub const PARTIALS_DIR: &str = "partials";
-
-/// One share of a study's runs: those with `id % count == index`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Share {
-    /// Index of the share, `0 <= index < count` (the Slurm array task id).
-    pub index: u32,
-    /// Number of shares the study is split into.
-    pub count: u32,
-}
-
-impl Share {
-    /// Parse `INDEX/COUNT` (e.g. `1/4`).
-    pub fn parse(text: &str) -> Result<Share, String> {
-        let bad = || format!("--share: expected INDEX/COUNT with INDEX < COUNT, got `{text}`");
-        let (i, n) = text.split_once('/').ok_or_else(bad)?;
-        let index: u32 = i.trim().parse().map_err(|_| bad())?;
-        let count: u32 = n.trim().parse().map_err(|_| bad())?;
-        if count == 0 || index >= count {
-            return Err(bad());
-        }
-        Ok(Share { index, count })
-    }
-
-    /// Whether run `id` belongs to this share.
-    pub fn contains(&self, id: u32) -> bool {
-        id % self.count == self.index
-    }
-}
-
-impl std::fmt::Display for Share {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{}", self.index, self.count)
-    }
-}
-
-/// Whether run `id` is part of what an invocation with `share` runs (all runs without a share).
-pub fn in_share(share: Option<Share>, id: u32) -> bool {
-    share.is_none_or(|s| s.contains(id))
-}
 
 /// Path of share `index`'s partial aggregate in `dir`.
 pub fn partial_path(dir: &Path, index: u32) -> PathBuf {
@@ -90,16 +54,6 @@ pub fn telemetry_path(dir: &Path, share: Option<Share>) -> PathBuf {
         None => dir.join("telemetry.json"),
         Some(s) => dir.join(format!("telemetry-task-{}.json", s.index)),
     }
-}
-
-/// Identity of the plan in `dir`: the 64-bit FNV-1a digest of the bytes of its `plan.json`
-/// (written once when the study is prepared, never rewritten).
-pub fn plan_digest(dir: &Path) -> Result<u64> {
-    let p = dir.join(crate::PLAN_FILE);
-    let bytes = std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
-    Ok(bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    }))
 }
 
 /// The partial aggregate of one share.
@@ -181,7 +135,7 @@ impl Partial {
         Ok(p)
     }
 
-    /// Read a partial aggregate (any plan; [`crate::aggregate`] checks that it is this one's).
+    /// Read a partial aggregate (any plan; [`crate::merge`] checks that it is this one's).
     pub fn load(path: &Path) -> Result<Partial> {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -212,7 +166,7 @@ impl Partial {
             study: plan.name.clone(),
             axes: plan.axes.clone(),
             seeds: plan.seeds,
-            rows: results::rows(plan, &self.stats, 1.0),
+            rows: results::rows(plan, &self.stats),
             runs,
             failed_runs: self.failed.clone(),
             missing_runs: self.missing.clone(),
@@ -222,38 +176,5 @@ impl Partial {
                 .map(serde_json::to_value)
                 .transpose()?,
         })
-    }
-}
-
-/// Sum of the telemetry counters of several aggregators.
-pub fn add_counters(a: &Counters, b: &Counters) -> Counters {
-    Counters {
-        accepted: a.accepted + b.accepted,
-        foreign: a.foreign + b.foreign,
-        malformed: a.malformed + b.malformed,
-        stale: a.stale + b.stale,
-        lost: a.lost + b.lost,
-        runs_with_gaps: a.runs_with_gaps + b.runs_with_gaps,
-        dead_nodes_cleaned: a.dead_nodes_cleaned + b.dead_nodes_cleaned,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn shares_parse_and_partition_the_runs() {
-        assert_eq!(Share::parse("1/4"), Ok(Share { index: 1, count: 4 }));
-        for bad in ["4/4", "1", "a/2", "0/0", "-1/3"] {
-            let e = Share::parse(bad).expect_err(bad);
-            assert!(e.contains(bad), "{e}");
-        }
-        let shares: Vec<Share> = (0..3).map(|index| Share { index, count: 3 }).collect();
-        for id in 0..20u32 {
-            assert_eq!(shares.iter().filter(|s| s.contains(id)).count(), 1);
-        }
-        assert!(in_share(None, 7));
-        assert_eq!(Share { index: 2, count: 5 }.to_string(), "2/5");
     }
 }

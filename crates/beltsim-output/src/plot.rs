@@ -516,3 +516,12 @@ pub fn write_frame_png(path: &Path, title: &str, frame: &Frame) -> Result<()> {
     c.text(10, (TOP - 20) as i64, "z [<d>]", black);
     encode(path, &c.px)
 }
+
+/// `log10(x)` for a log-log figure; NaN where `x <= 0` (a point the figure leaves out).
+pub fn log10(x: f64) -> f64 {
+    if x > 0.0 {
+        x.log10()
+    } else {
+        f64::NAN
+    }
+}

@@ -1,19 +1,20 @@
-//! Per-run records (persisted by the workers) and the ensemble statistics built from them.
+//! Per-run records, persisted by the workers.
 //!
 //! A worker writes its whole [`RunOutput`] to `runs/run-NNNNN.bin` (bincode, written to a
 //! temporary name and renamed) before it announces its end: the study's final numbers are
 //! computed from these files, never from messages, so a lost message cannot bias them.
-//! The per-point statistics ([`PointStats`]) are mergeable: two partial aggregates of disjoint
-//! runs combine exactly into the aggregate of all of them.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use beltsim_physics::{Block, RunOutput};
-use beltsim_stats::{blocking, Running};
+
 use serde::{Deserialize, Serialize};
 
-use crate::study::RunSpec;
+use beltsim_study::RunSpec;
+
+use crate::atomic::write_atomic;
+use crate::run_metrics::{self, ProfileScale};
 
 /// Format version of the run records: 2 since the energy ledger records the largest kinetic
 /// energy of the phase (version 1 records do not decode into it).
@@ -45,6 +46,11 @@ pub fn record_path(dir: &Path, id: u32) -> PathBuf {
     dir.join("runs").join(format!("run-{id:05}.bin"))
 }
 
+/// Path of the note that a run stopped by a guard, or failed on every attempt, leaves.
+pub fn failure_path(dir: &Path, run: u32) -> PathBuf {
+    record_path(dir, run).with_extension("failed.txt")
+}
+
 fn config() -> bincode::config::Configuration {
     bincode::config::standard()
 }
@@ -59,10 +65,7 @@ impl RunRecord {
             std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
         }
         let bytes = bincode::serde::encode_to_vec(self, config()).context("encode run record")?;
-        let tmp = path.with_extension(format!("partial-{}", std::process::id()));
-        std::fs::write(&tmp, &bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
+        write_atomic(&path, &bytes)?;
         Ok(path)
     }
 
@@ -107,12 +110,7 @@ impl RunRecord {
 
     /// Standard error of the run's V_x from the blocking analysis of its samples (m/s).
     pub fn vx_sem_within(&self) -> f64 {
-        let s = &self.output.series.vx_m_s[self
-            .output
-            .series
-            .first_averaged
-            .min(self.output.series.vx_m_s.len())..];
-        blocking(s).map_or(f64::NAN, |b| b.sem)
+        run_metrics::vx_sem_within(&self.output)
     }
 
     /// Samples of the averaging window.
@@ -120,139 +118,23 @@ impl RunRecord {
         self.window().samples
     }
 
+    /// How the record's profile counts become densities.
+    pub fn scale(&self) -> ProfileScale {
+        ProfileScale {
+            width_m: self.width_m,
+            bin_width_m: self.bin_width_m,
+            mean_diameter_m: self.mean_diameter_m,
+        }
+    }
+
     /// rho per bin (1/`<d>`^2) over the whole window.
     pub fn rho(&self) -> Vec<f64> {
-        let area =
-            (self.width_m / self.mean_diameter_m) * (self.bin_width_m / self.mean_diameter_m);
-        let w = self.window();
-        let s = w.samples.max(1) as f64;
-        w.count.iter().map(|c| c / (s * area)).collect()
+        self.scale().rho(&self.window())
     }
 
     /// u_x per bin (m/s); `None` where no disc was seen.
     pub fn ux(&self) -> Vec<Option<f64>> {
         self.window().ux_m_s()
-    }
-}
-
-/// Ensemble statistics of one point, mergeable.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PointStats {
-    /// V_x of each run (m/s), across seeds.
-    pub vx: Running,
-    /// Sum over runs of the squared within-run standard error of V_x.
-    pub vx_within_var_sum: f64,
-    /// Samples behind all runs.
-    pub samples: u64,
-    /// rho per bin across seeds.
-    pub rho: Vec<Running>,
-    /// u_x per bin across the seeds that saw the bin.
-    pub ux: Vec<Running>,
-    /// Runs included.
-    pub run_ids: Vec<u32>,
-}
-
-/// What one run adds to its point's statistics: the figures [`PointStats::add`] takes from its
-/// record, kept so that statistics can be rebuilt in run order without the records (the partial
-/// aggregates of a study run in shares carry them).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Contribution {
-    /// Run id.
-    pub run: u32,
-    /// Point index.
-    pub point: u32,
-    /// The run's mean V_x (m/s).
-    pub vx: f64,
-    /// Its blocking standard error (m/s; NaN when the series is too short).
-    pub vx_sem_within: f64,
-    /// Samples of its averaging window.
-    pub samples: u64,
-    /// rho per bin (1/`<d>`^2).
-    pub rho: Vec<f64>,
-    /// u_x per bin (m/s); `None` where no disc was seen.
-    pub ux: Vec<Option<f64>>,
-}
-
-impl Contribution {
-    /// The contribution of a record.
-    pub fn of(r: &RunRecord) -> Contribution {
-        Contribution {
-            run: r.run.id,
-            point: r.run.point,
-            vx: r.vx_mean(),
-            vx_sem_within: r.vx_sem_within(),
-            samples: r.samples(),
-            rho: r.rho(),
-            ux: r.ux(),
-        }
-    }
-}
-
-impl PointStats {
-    /// Add one run.
-    pub fn add(&mut self, r: &RunRecord) {
-        self.add_contribution(&Contribution::of(r));
-    }
-
-    /// Add one run's contribution (the same arithmetic as [`PointStats::add`] of its record).
-    pub fn add_contribution(&mut self, c: &Contribution) {
-        self.vx.push(c.vx);
-        let w = c.vx_sem_within;
-        if w.is_finite() {
-            self.vx_within_var_sum += w * w;
-        }
-        self.samples += c.samples;
-        let rho = &c.rho;
-        let ux = &c.ux;
-        if self.rho.len() < rho.len() {
-            self.rho.resize(rho.len(), Running::default());
-            self.ux.resize(rho.len(), Running::default());
-        }
-        for (k, v) in rho.iter().enumerate() {
-            self.rho[k].push(*v);
-        }
-        for (k, v) in ux.iter().enumerate() {
-            if let Some(v) = v {
-                self.ux[k].push(*v);
-            }
-        }
-        self.run_ids.push(c.run);
-    }
-
-    /// Combine with the statistics of other runs of the same point.
-    pub fn merge(&self, o: &PointStats) -> PointStats {
-        let bins = self.rho.len().max(o.rho.len());
-        let get = |v: &Vec<Running>, k: usize| v.get(k).copied().unwrap_or_default();
-        let mut ids = self.run_ids.clone();
-        ids.extend(&o.run_ids);
-        ids.sort_unstable();
-        PointStats {
-            vx: self.vx.merge(&o.vx),
-            vx_within_var_sum: self.vx_within_var_sum + o.vx_within_var_sum,
-            samples: self.samples + o.samples,
-            rho: (0..bins)
-                .map(|k| get(&self.rho, k).merge(&get(&o.rho, k)))
-                .collect(),
-            ux: (0..bins)
-                .map(|k| get(&self.ux, k).merge(&get(&o.ux, k)))
-                .collect(),
-            run_ids: ids,
-        }
-    }
-
-    /// Standard error of the mean V_x across seeds (NaN for one seed).
-    pub fn vx_sem(&self) -> f64 {
-        self.vx.sem()
-    }
-
-    /// Standard error of the mean V_x from the runs' own blocking errors,
-    /// `sqrt(sum sem_i^2) / n`: the error the time averaging alone leaves.
-    pub fn vx_sem_within(&self) -> f64 {
-        if self.vx.n == 0 {
-            f64::NAN
-        } else {
-            self.vx_within_var_sum.sqrt() / self.vx.n as f64
-        }
     }
 }
 

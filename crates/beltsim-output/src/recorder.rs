@@ -162,6 +162,22 @@ impl Recorder {
         Ok(())
     }
 
+    /// The study's counters as [`Recorder::counters`] logs them: runs done and failed, and
+    /// the messages accepted, lost and dropped.
+    pub fn study_counters(
+        runs_done: usize,
+        runs_failed: usize,
+        c: &beltsim_telemetry::Counters,
+    ) -> [(&'static str, f64); 5] {
+        [
+            ("runs_done", runs_done as f64),
+            ("runs_failed", runs_failed as f64),
+            ("messages_accepted", c.accepted as f64),
+            ("messages_lost", c.lost as f64),
+            ("messages_dropped", c.dropped() as f64),
+        ]
+    }
+
     /// Study counters.
     pub fn counters(&self, items: &[(&str, f64)]) -> Result<()> {
         self.clock();

@@ -7,8 +7,11 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::stats::{PointStats, RunRecord};
-use crate::study::{Plan, RunSpec};
+use beltsim_study::{Plan, RunSpec};
+
+use crate::atomic::write_atomic;
+use crate::point_stats::PointStats;
+use crate::record::RunRecord;
 
 /// One row of the results.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,8 +119,8 @@ pub fn collect_runs(
     Ok((stats, runs, missing))
 }
 
-/// The tidy rows of per-point statistics.
-pub fn rows(plan: &Plan, stats: &[PointStats], bin_width_d: f64) -> Vec<Row> {
+/// The tidy rows of per-point statistics; profile heights are the plan's bin centres.
+pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
     let mut out = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
         let params: Vec<String> = p.coords.iter().map(|(_, v)| v.clone()).collect();
@@ -144,7 +147,7 @@ pub fn rows(plan: &Plan, stats: &[PointStats], bin_width_d: f64) -> Vec<Row> {
                     point: p.index,
                     params: params.clone(),
                     observable: name.into(),
-                    z_d: Some((k as f64 + 0.5) * bin_width_d),
+                    z_d: Some(plan.bin_centre_d(k)),
                     mean: r.mean,
                     sem: r.sem(),
                     sem_within: None,
@@ -206,13 +209,4 @@ pub fn write(dir: &Path, plan: &Plan, results: &Results) -> Result<()> {
         );
     }
     write_atomic(&dir.join("results.csv"), csv.as_bytes())
-}
-
-/// Write a file through a temporary name and a rename, so that a killed process never leaves a
-/// half-written file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
 }

@@ -1,9 +1,12 @@
 //! From a kernel [`RunOutput`] to the numbers a user reads: V_x with its errors, profiles with
-//! error bars, diagnostics; and the files of `run-one`.
+//! error bars, diagnostics; and the CSV files of `run-one`. Densities and bin heights come from
+//! [`crate::run_metrics`], as a study's records compute them.
 
 use beltsim_physics::{Model, Protocol, RunOutput};
 use beltsim_stats::{blocking, Blocking, Running};
 use serde::Serialize;
+
+use crate::run_metrics::{self, ProfileScale};
 
 /// V_x and its uncertainty.
 #[derive(Clone, Debug, Serialize)]
@@ -91,9 +94,7 @@ fn sem_of(values: &[f64]) -> f64 {
 
 /// Summarise a run.
 pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary {
-    let d = model.mean_diameter_m;
-    let series = &out.series.vx_m_s[out.series.first_averaged..];
-    let vb = blocking(series);
+    let vb = blocking(run_metrics::averaged_vx(out));
     let block_means: Vec<f64> = out.blocks.iter().map(|b| b.vx_mean_m_s()).collect();
     let window = beltsim_physics::Block::total(&out.blocks);
     let samples = window.samples;
@@ -120,25 +121,20 @@ pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary
     };
 
     let bins = out.blocks.first().map_or(0, |b| b.count.len());
-    let bin_m = protocol.recording.bin_width_m;
-    let area_d2 = (model.width_m / d) * (bin_m / d);
+    let scale = ProfileScale::of(model, protocol);
+    let rho_total = scale.rho(&window);
+    let rho_blocks: Vec<Vec<f64>> = out.blocks.iter().map(|b| scale.rho(b)).collect();
     let mut profiles = Profiles {
-        z_d: (0..bins).map(|k| (k as f64 + 0.5) * bin_m / d).collect(),
+        z_d: (0..bins).map(|k| scale.bin_centre_d(k)).collect(),
         rho_per_d2: Vec::with_capacity(bins),
         rho_sem_per_d2: Vec::with_capacity(bins),
         ux_m_s: Vec::with_capacity(bins),
         ux_sem_m_s: Vec::with_capacity(bins),
     };
     for k in 0..bins {
-        let per_block: Vec<f64> = out
-            .blocks
-            .iter()
-            .map(|b| b.count[k] / (b.samples.max(1) as f64 * area_d2))
-            .collect();
+        let per_block: Vec<f64> = rho_blocks.iter().map(|r| r[k]).collect();
         let total_count = window.count[k];
-        profiles
-            .rho_per_d2
-            .push(total_count / (samples.max(1) as f64 * area_d2));
+        profiles.rho_per_d2.push(rho_total[k]);
         profiles.rho_sem_per_d2.push(sem_of(&per_block));
         let ux_blocks: Vec<f64> = out
             .blocks

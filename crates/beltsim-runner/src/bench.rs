@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use beltsim_ensemble::aggregator::Live;
-use beltsim_ensemble::recorder::Recorder;
-use beltsim_ensemble::study::Plan;
+use beltsim_output::recorder::Recorder;
+use beltsim_study::Plan;
+
+use crate::live::Live;
 use beltsim_physics::{Model, Protocol, Simulation};
 use beltsim_telemetry::{Capacity, Header, Owner, Receiver, Sender, KIND_BLOCK};
 use serde::Serialize;
@@ -191,4 +192,40 @@ pub fn scaling(quick: bool) -> Result<ScalingFigures> {
         fixed_s: fixed,
         steady_speedup: (best[0] - fixed) / (best[1] - fixed),
     })
+}
+
+/// `bench --telemetry` / `--scaling`.
+pub fn run_ensemble(json: bool, quick: bool, telemetry: bool, scaling: bool) -> Result<()> {
+    let mut out = serde_json::Map::new();
+    if telemetry {
+        let t = crate::bench::telemetry(quick)?;
+        if !json {
+            println!(
+                "telemetry: {} messages; send {:.0} ns each; aggregator {:.3e} messages/s; \
+                 paper-scene cycle {:.2} ms, {} messages per cycle: worker overhead {:.4}%",
+                t.messages,
+                t.send_ns,
+                t.aggregator_messages_per_s,
+                t.cycle_ns * 1e-6,
+                t.messages_per_cycle,
+                100.0 * t.worker_overhead
+            );
+        }
+        out.insert("telemetry".into(), serde_json::to_value(&t)?);
+    }
+    if scaling {
+        let s = crate::bench::scaling(quick)?;
+        if !json {
+            println!(
+                "scaling: {} runs, one worker {:.2} s, two workers {:.2} s: throughput x{:.3}; \
+                 fixed cost of a study {:.2} s, steady throughput x{:.3}",
+                s.runs, s.one_worker_s, s.two_workers_s, s.speedup, s.fixed_s, s.steady_speedup
+            );
+        }
+        out.insert("scaling".into(), serde_json::to_value(&s)?);
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    }
+    Ok(())
 }

@@ -1,39 +1,31 @@
-//! # beltsim-ensemble
+//! # beltsim-runner
 //!
-//! Studies: a coordinator expands a study file into runs (points x seeds) and spawns worker
-//! processes (the same binary), at most `--jobs` at once; each worker runs one simulation,
-//! persists its record and publishes its progress and blocks over iceoryx2; an aggregator process
-//! validates the messages, logs the study live to a Rerun recording, and at the end computes the
-//! ensemble statistics from the persisted records into `results.json`, `results.csv` and plots.
+//! Everything that runs simulations: one run in this process ([`run_one`]); a study, whose
+//! coordinator ([`coordinator`], with its [`options`]) prepares the output folder ([`folder`]), creates the study's
+//! telemetry services, and starts and supervises ([`supervise`]) worker processes
+//! ([`worker`], the same binary) and an aggregator process ([`aggregator`], with its live state
+//! in [`live`]) that it steers with typed [`command`]s; adaptive ensembles ([`adaptive`]); the
+//! Slurm launcher ([`slurm`]); the commands' front doors ([`launch`]) and the ensemble
+//! benchmarks ([`bench`]). Failures are typed ([`error`]).
+//!
+//! Workers persist their run records before they announce their end: the results come from
+//! the records ([`beltsim_output`]), telemetry is for watching.
 
-pub mod aggregate;
+#![forbid(unsafe_code)]
+
+pub mod adaptive;
 pub mod aggregator;
+pub mod bench;
+pub mod command;
 pub mod coordinator;
-pub mod partial;
-pub mod plot;
-pub mod progress;
-pub mod recorder;
-pub mod results;
+pub mod error;
+pub mod folder;
+pub mod launch;
+pub mod live;
+pub mod options;
+pub mod run_one;
 pub mod slurm;
-pub mod stats;
-pub mod study;
+pub mod supervise;
 pub mod worker;
 
-use std::path::Path;
-
-use anyhow::{Context, Result};
-
-/// File name of the expanded plan in a study's output folder.
-pub const PLAN_FILE: &str = "plan.json";
-
-/// Read the plan of the study in `dir`.
-pub fn load_plan(dir: &Path) -> Result<study::Plan> {
-    let p = dir.join(PLAN_FILE);
-    let text = std::fs::read_to_string(&p).with_context(|| {
-        format!(
-            "cannot read {} (is this a study output folder?)",
-            p.display()
-        )
-    })?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a study plan", p.display()))
-}
+pub use error::{RunError, RunResult};

@@ -3,16 +3,15 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Context;
+use beltsim_output::atomic::write_atomic;
+use beltsim_output::progress::Bar;
+use beltsim_output::summary::{self, Summary};
 use beltsim_physics::{Event, Phase, Simulation};
 use beltsim_scene::Scene;
 use serde::Serialize;
 
-use beltsim_ensemble::results::write_atomic;
-
-use crate::summary::{self, Summary};
-use crate::Failure;
-use beltsim_ensemble::progress::Bar;
+use crate::error::{RunError, RunResult};
 
 #[derive(Serialize)]
 struct ResultFile<'a> {
@@ -40,22 +39,24 @@ struct Derived {
     variant: beltsim_physics::Variant,
 }
 
+/// Run the scene at `path` with overrides `set` (and `seed`, which overrides
+/// `protocol.seed`) into `out` (default `out/<scene name>-seed<seed>`): `result.json`,
+/// `profiles.csv`, `series.csv`, `blocks.csv`, and where recorded `trajectory.csv` and
+/// `snapshots.csv`.
 pub fn run(
     path: &Path,
     seed: Option<u64>,
     set: &[String],
     out: Option<PathBuf>,
     quiet: bool,
-) -> Result<()> {
+) -> RunResult<()> {
     let mut overrides = set.to_vec();
     if let Some(s) = seed {
         overrides.push(format!("protocol.seed={s}"));
     }
-    let scene = crate::check::load(path, &overrides)?;
+    let scene = Scene::load(path, &overrides)?.scene;
     let file = path.display().to_string();
-    scene
-        .check_stability(&file)
-        .map_err(|e| Failure::Input(e.to_string()))?;
+    scene.check_stability(&file)?;
     let (model, protocol) = scene.to_kernel();
     let name = if scene.scene.name.is_empty() {
         path.file_stem()
@@ -69,7 +70,7 @@ pub fn run(
         .with_context(|| format!("cannot create the output directory {}", out_dir.display()))?;
 
     let sim = Simulation::new(model.clone(), protocol.clone())
-        .map_err(|e| Failure::Input(format!("{file}: {e}")))?;
+        .map_err(|e| RunError::Input(format!("{file}: {e}")))?;
     let derived = Derived {
         gamma_accel: model.belt.gamma_accel(model.gravity_m_s2),
         amplitude_x_m: model.belt.amplitude_x_m,
@@ -99,7 +100,7 @@ pub fn run(
     });
     bar.update(1.0, "done");
     bar.finish();
-    let output = result.map_err(|a| Failure::Aborted(format!("{file}: {a}")))?;
+    let output = result.map_err(|a| RunError::Aborted(format!("{file}: {a}")))?;
     let wall = start.elapsed().as_secs_f64();
     if !output.settle.settled {
         eprintln!(

@@ -5,9 +5,9 @@
 //! - a job array, `slurm/array.sh`: task `K` of `N` runs `beltsim run --resume DIR --share K/N`
 //!   on its node (a local coordinator, its workers, iceoryx2 telemetry and aggregator, all on that
 //!   node), which writes the share's run records and its partial aggregate
-//!   (`partials/task-NNNN.bin`, see [`crate::partial`]);
+//!   (`partials/task-NNNN.bin`, see [`beltsim_output::partial`]);
 //! - an aggregate job, `slurm/aggregate.sh`, that depends on the array (`afterany`: it runs even
-//!   when tasks failed) and runs `beltsim aggregate DIR` ([`crate::aggregate`]).
+//!   when tasks failed) and runs `beltsim aggregate DIR` ([`beltsim_output::merge`]).
 //!
 //! The split `N` of a folder is kept in `slurm/jobs.json` with every submission's job ids: a
 //! resumed submission (`beltsim run --resume DIR --launcher slurm`) keeps it, so the partial
@@ -23,11 +23,14 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::coordinator::{self, RunArgs};
-use crate::partial::{self, Partial, Share};
-use crate::results::write_atomic;
-use crate::stats::RunRecord;
-use crate::study::Plan;
+use beltsim_output::atomic::write_atomic;
+use beltsim_output::partial::{self, Partial};
+use beltsim_output::record::RunRecord;
+use beltsim_study::{plan_digest, Plan, Share};
+
+use crate::error::{RunError, RunResult};
+use crate::folder::prepare;
+use crate::options::RunArgs;
 
 /// Folder of the job scripts, `jobs.json` and the jobs' logs, in a study's output folder.
 pub const SLURM_DIR: &str = "slurm";
@@ -202,19 +205,26 @@ fn write_script(path: &Path, body: &str) -> Result<()> {
 }
 
 /// Prepare the study's output folder and submit its job array and aggregate job.
-pub fn submit(run: &RunArgs, slurm: &SlurmArgs) -> Result<Submitted> {
+pub fn submit(run: &RunArgs, slurm: &SlurmArgs) -> RunResult<Submitted> {
     if run.share.is_some() {
-        bail!("--share is what the Slurm array tasks run; it does not go with --launcher slurm");
+        return Err(RunError::Input(
+            "--share is what the Slurm array tasks run; it does not go with --launcher slurm"
+                .into(),
+        ));
     }
-    let (dir, plan) = coordinator::prepare(run)?;
+    let (dir, plan) = prepare(run)?;
     if plan.target.is_some() {
-        return Err(coordinator::StudyInputError(format!(
+        return Err(RunError::Input(format!(
             "{}: adaptive studies ([study.target]) decide seeds from every run of a point and \
              run on one machine; drop [study.target] to run it on Slurm",
             plan.study_file.display()
-        ))
-        .into());
+        )));
     }
+    Ok(submit_prepared(dir, plan, slurm)?)
+}
+
+/// [`submit`] of a prepared folder.
+fn submit_prepared(dir: PathBuf, plan: Plan, slurm: &SlurmArgs) -> Result<Submitted> {
     let dir = std::path::absolute(&dir)
         .with_context(|| format!("cannot make {} absolute", dir.display()))?;
     let exe = std::env::current_exe().context("cannot find the beltsim executable")?;
@@ -250,7 +260,7 @@ pub fn submit(run: &RunArgs, slurm: &SlurmArgs) -> Result<Submitted> {
             );
         }
     }
-    let digest = partial::plan_digest(&dir)?;
+    let digest = plan_digest(&dir).map_err(anyhow::Error::from)?;
     let todo: Vec<u32> = (0..count)
         .filter(|&index| needs_run(&dir, &plan, Share { index, count }, digest))
         .collect();

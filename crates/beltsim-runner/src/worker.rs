@@ -4,7 +4,7 @@
 //! prefix), persists its record, and only then announces the end. Telemetry failures never fail
 //! the run: results depend on the record, not on messages.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
@@ -12,12 +12,13 @@ use beltsim_physics::{Event, Phase, Simulation};
 use beltsim_scene::Scene;
 use beltsim_telemetry::{Header, Sender, KIND_BLOCK, KIND_FAILED, KIND_FINAL, KIND_PROGRESS};
 
-use crate::stats::{record_path, RunRecord, RECORD_VERSION};
+use beltsim_output::record::{failure_path, RunRecord, RECORD_VERSION};
+use beltsim_study::load_plan;
 
 /// Exit code of a run stopped by a guard (deterministic: retrying gives the same result).
 pub const EXIT_ABORTED: i32 = 3;
 
-/// What the coordinator tells a worker.
+/// Arguments of the hidden `worker` subcommand, which the coordinator builds.
 #[derive(Clone, Debug, clap::Args)]
 pub struct WorkerArgs {
     /// Study output folder.
@@ -37,14 +38,9 @@ pub struct WorkerArgs {
     pub tag: u64,
 }
 
-/// Path of the note a run stopped by a guard leaves.
-pub fn failure_path(dir: &Path, run: u32) -> PathBuf {
-    record_path(dir, run).with_extension("failed.txt")
-}
-
 /// Run the worker; returns the process exit code.
 pub fn run(args: &WorkerArgs) -> Result<i32> {
-    let plan = crate::load_plan(&args.dir)?;
+    let plan = load_plan(&args.dir)?;
     let spec = plan
         .runs
         .iter()

@@ -4,7 +4,10 @@
 //! - [`Running`]: mean and variance in one pass (Welford), mergeable exactly (Chan et al.), so
 //!   partial aggregates combine into the whole;
 //! - [`blocking`]: the Flyvbjerg-Petersen blocking analysis, which finds the standard error of
-//!   the mean of a correlated series and its correlation time.
+//!   the mean of a correlated series and its correlation time;
+//! - [`median`] of the finite values of a sample.
+
+#![forbid(unsafe_code)]
 
 use serde::{Deserialize, Serialize};
 
@@ -236,5 +239,30 @@ mod tests {
             .collect();
         let b = blocking(&v).expect("series");
         assert!((b.inefficiency - 1.0).abs() < 0.3, "{}", b.inefficiency);
+    }
+}
+
+/// The median of the finite values of `values` (the upper one of the two middle values for an
+/// even count); NaN when there is none.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[cfg(test)]
+mod median_tests {
+    use super::median;
+
+    #[test]
+    fn median_skips_non_finite_values_and_takes_the_upper_middle() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert_eq!(median(&[f64::NAN, 5.0, f64::INFINITY, 1.0]), 5.0);
+        assert!(median(&[f64::NAN]).is_nan());
+        assert!(median(&[]).is_nan());
     }
 }

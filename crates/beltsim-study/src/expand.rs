@@ -1,224 +1,12 @@
-//! Study files: a scene, sweep axes (a grid of parameter points) and an ensemble of seeds per
-//! point, expanded into run specifications.
-//!
-//! ```toml
-//! [study]
-//! name = "quickstart"
-//! scene = "paper/default.toml"      # relative to this file
-//! seeds = 4                         # runs per point, seeds seed_base .. seed_base + seeds - 1
-//! set = ["protocol.average_cycles=10"]
-//!
-//! [[axis]]
-//! key = "belt.frequency_hz"
-//! values = [20.0, 40.0]             # or start / stop / step, or linspace = [a, b, n]
-//! ```
+//! Expansion of a study file into a [`Plan`]: the sweep axes' values (lists, ranges,
+//! `linspace`, zipped keys), their grid, and every point's scene loaded and checked.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use beltsim_scene::{Scene, SceneError};
-use serde::{Deserialize, Serialize};
 
-/// `[study]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StudyMeta {
-    /// Name: the default output folder is `out/<name>`.
-    pub name: String,
-    /// Scene file, relative to the study file.
-    pub scene: PathBuf,
-    /// Seeds per point (the ensemble size), default 4.
-    #[serde(default = "default_seeds")]
-    pub seeds: u32,
-    /// First seed, default 1.
-    #[serde(default = "default_seed_base")]
-    pub seed_base: u64,
-    /// Overrides applied to the scene for every point (`key=value`).
-    #[serde(default)]
-    pub set: Vec<String>,
-    /// Output folder, relative to the working directory (default `out/<name>`).
-    #[serde(default)]
-    pub output_dir: Option<PathBuf>,
-    /// Times a failed run is retried with the same seed before it is reported failed (default 2).
-    #[serde(default = "default_retries")]
-    pub retries: u32,
-    /// A worker publishes its latest block and progress every this many belt cycles (default 1).
-    #[serde(default = "default_publish")]
-    pub publish_every_cycles: u64,
-    /// Free text.
-    #[serde(default)]
-    pub description: String,
-    /// Adaptive ensembles (`[study.target]`): seeds are added point by point until the targets
-    /// are met, `max_seeds` is reached or the time budget runs out. Absent: every point runs
-    /// `seeds` seeds (the default).
-    #[serde(default)]
-    pub target: Option<Target>,
-}
-
-/// Targets of an adaptive study. A point's ensemble starts with `seeds` seeds and doubles
-/// (up to `max_seeds`) while a target is not met.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Target {
-    /// Standard error of the point's V_x across seeds to reach (m/s).
-    #[serde(default)]
-    pub vx_sem_m_s: Option<f64>,
-    /// Largest standard error of rho(z) over the bins to reach (1/`<d>`^2).
-    #[serde(default)]
-    pub rho_sem_per_d2: Option<f64>,
-    /// Most seeds per point (default 8x `seeds`).
-    #[serde(default)]
-    pub max_seeds: Option<u32>,
-    /// Wall-clock budget of the study (s): past it no seeds are added (runs under way finish).
-    #[serde(default)]
-    pub budget_s: Option<f64>,
-}
-
-fn default_seeds() -> u32 {
-    4
-}
-fn default_seed_base() -> u64 {
-    1
-}
-fn default_retries() -> u32 {
-    2
-}
-fn default_publish() -> u64 {
-    1
-}
-
-/// One sweep axis: one key, or several keys that change together (`keys` with `values` a list
-/// of lists, e.g. the friction pairs (gamma, gamma_s) of Fig. 2c).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Axis {
-    /// Dotted scene key, e.g. `belt.frequency_hz`.
-    #[serde(default)]
-    pub key: String,
-    /// Several keys set together; each value is then a list with one entry per key.
-    #[serde(default)]
-    pub keys: Vec<String>,
-    /// Explicit values.
-    #[serde(default)]
-    pub values: Option<Vec<toml::Value>>,
-    /// Range start (with `stop`, `step`; `stop` included when it falls on the grid).
-    #[serde(default)]
-    pub start: Option<f64>,
-    /// Range end.
-    #[serde(default)]
-    pub stop: Option<f64>,
-    /// Range step.
-    #[serde(default)]
-    pub step: Option<f64>,
-    /// `[first, last, count]`, evenly spaced.
-    #[serde(default)]
-    pub linspace: Option<(f64, f64, u32)>,
-    /// Optional panel name of each value (one per value): the profile plots draw the points of
-    /// one panel together, `profile_rho_<panel>.png`, as the paper's figures group them.
-    #[serde(default)]
-    pub panels: Vec<String>,
-    /// Optional legend text of each value (one per value), e.g. `"f=10 Hz"`; the default is
-    /// `key=value`.
-    #[serde(default)]
-    pub labels: Vec<String>,
-}
-
-/// A named set of extra overrides, e.g. `[profile.quick]` for a short test version.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ProfileSpec {
-    /// Overrides added after the study's own.
-    #[serde(default)]
-    pub set: Vec<String>,
-    /// Replaces `seeds`.
-    #[serde(default)]
-    pub seeds: Option<u32>,
-}
-
-/// A study file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StudyFile {
-    /// `[study]`
-    pub study: StudyMeta,
-    /// `[[axis]]`: several form a grid (the first varies slowest).
-    #[serde(default)]
-    pub axis: Vec<Axis>,
-    /// `[profile.NAME]`
-    #[serde(default)]
-    pub profile: std::collections::BTreeMap<String, ProfileSpec>,
-}
-
-/// One parameter point of the grid.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Point {
-    /// Index in the grid.
-    pub index: u32,
-    /// `(key, value)` per axis, values as TOML text.
-    pub coords: Vec<(String, String)>,
-    /// The axis values as numbers where they are numbers.
-    pub numeric: Vec<Option<f64>>,
-    /// All overrides of this point (the study's, the profile's, then the axes').
-    pub overrides: Vec<String>,
-    /// Panel of the figure it belongs to (from the axes' `panels`, joined by `-`), if any.
-    #[serde(default)]
-    pub panel: Option<String>,
-    /// Legend text of each coordinate, where its axis gives `labels`.
-    #[serde(default)]
-    pub labels: Vec<Option<String>>,
-}
-
-/// One run: a point and a seed.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// Run id, `point * runs_per_point + k`.
-    pub id: u32,
-    /// Point index.
-    pub point: u32,
-    /// Seed.
-    pub seed: u64,
-}
-
-/// A study, expanded and checked.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Plan {
-    /// Study name.
-    pub name: String,
-    /// The study file (absolute).
-    pub study_file: PathBuf,
-    /// The scene file (absolute).
-    pub scene_file: PathBuf,
-    /// Profile used, if any.
-    pub profile: Option<String>,
-    /// Axis keys.
-    pub axes: Vec<String>,
-    /// Seeds per point.
-    pub seeds: u32,
-    /// Retries per run.
-    pub retries: u32,
-    /// Publish period in cycles.
-    pub publish_every_cycles: u64,
-    /// Grid points.
-    pub points: Vec<Point>,
-    /// Runs, point-major.
-    pub runs: Vec<RunSpec>,
-    /// Profile bins of the scene (the same for every point unless an axis changes them).
-    pub bins: usize,
-    /// Adaptive targets; with them `runs` holds `max_seeds` runs per point, of which the first
-    /// `seeds` start and the rest are added while a target is not met.
-    #[serde(default)]
-    pub target: Option<Target>,
-}
-
-impl Plan {
-    /// Runs per point in `runs`: `seeds`, or `max_seeds` of an adaptive study.
-    pub fn runs_per_point(&self) -> u32 {
-        self.target
-            .as_ref()
-            .and_then(|t| t.max_seeds)
-            .unwrap_or(self.seeds)
-            .max(self.seeds)
-    }
-}
+use crate::plan::{describe, Plan, Point, RunSpec};
+use crate::schema::{Axis, StudyFile, Target};
 
 /// A study error, with the file and the key (like [`SceneError`]).
 pub type StudyError = SceneError;
@@ -508,6 +296,7 @@ impl Plan {
             });
         }
         let mut bins = 0;
+        let mut bin_width_d: Option<f64> = None;
         for p in &points {
             let scene = Scene::load(&scene_file, &p.overrides).map_err(|e| SceneError {
                 reason: format!("point {} ({}): {}", p.index, describe(p), e.reason),
@@ -521,6 +310,22 @@ impl Plan {
                     ..e
                 })?;
             bins = bins.max(scene.scene.output.bin_count);
+            let w = scene.scene.output.bin_width_d;
+            match bin_width_d {
+                Some(first) if first != w => {
+                    return Err(err(
+                        path,
+                        "output.bin_width_d",
+                        format!(
+                            "point {} ({}) has bins of {w} <d>, point 0 of {first} <d>: the \
+                             profiles of one study share one bin width",
+                            p.index,
+                            describe(p)
+                        ),
+                    ));
+                }
+                _ => bin_width_d = Some(w),
+            }
         }
         let runs = points
             .iter()
@@ -554,69 +359,8 @@ impl Plan {
             points,
             runs,
             bins,
+            bin_width_d: bin_width_d.unwrap_or(1.0),
             target,
         })
     }
-
-    /// A plan of one point and `runs` seeds that no file backs: for benchmarks and tests of the
-    /// message path.
-    pub fn synthetic(name: &str, runs: u32, bins: usize) -> Plan {
-        Plan {
-            name: name.to_string(),
-            study_file: PathBuf::new(),
-            scene_file: PathBuf::new(),
-            profile: None,
-            axes: vec![],
-            seeds: runs,
-            retries: 0,
-            publish_every_cycles: 1,
-            points: vec![Point {
-                index: 0,
-                coords: vec![],
-                numeric: vec![],
-                overrides: vec![],
-                panel: None,
-                labels: vec![],
-            }],
-            runs: (0..runs)
-                .map(|id| RunSpec {
-                    id,
-                    point: 0,
-                    seed: u64::from(id) + 1,
-                })
-                .collect(),
-            bins,
-            target: None,
-        }
-    }
-
-    /// The overrides of run `r` (point overrides plus its seed).
-    pub fn run_overrides(&self, r: &RunSpec) -> Vec<String> {
-        let mut o = self.points[r.point as usize].overrides.clone();
-        o.push(format!("protocol.seed={}", r.seed));
-        o
-    }
-
-    /// Default output folder of the study.
-    pub fn default_output(path: &Path) -> Option<PathBuf> {
-        let text = std::fs::read_to_string(path).ok()?;
-        let sf: StudyFile = toml::from_str(&text).ok()?;
-        Some(
-            sf.study
-                .output_dir
-                .unwrap_or_else(|| PathBuf::from("out").join(&sf.study.name)),
-        )
-    }
-}
-
-/// `key=value, key=value` of a point.
-pub fn describe(p: &Point) -> String {
-    if p.coords.is_empty() {
-        return "single point".into();
-    }
-    p.coords
-        .iter()
-        .map(|(k, v)| format!("{k}={v}"))
-        .collect::<Vec<_>>()
-        .join(", ")
 }

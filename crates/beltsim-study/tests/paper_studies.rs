@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use beltsim_ensemble::study::Plan;
 use beltsim_scene::Scene;
+use beltsim_study::Plan;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -7,7 +7,16 @@
 //! workers and the aggregator only open them.
 //!
 //! Overflow is safe (a slow aggregator never blocks a worker); every message carries a sequence
-//! number per run and attempt, so the aggregator detects and counts any loss.
+//! number per run and attempt, so the aggregator detects and counts any loss ([`Counters`]);
+//! [`validate`] checks each message against the study it claims to belong to.
+
+#![forbid(unsafe_code)]
+
+pub mod counters;
+pub mod validate;
+
+pub use counters::Counters;
+pub use validate::{validate, Rejection};
 
 use std::time::Duration;
 

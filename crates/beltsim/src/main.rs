@@ -1,18 +1,18 @@
 //! `beltsim`: command-line front end.
 
-mod aggregate_cmd;
-mod bench;
-mod bench_telemetry;
-mod check;
-mod convergence;
-mod run_one;
-mod slurm_cmd;
-mod study_cmd;
-mod summary;
+//!
+//! It only parses the command line and calls the libraries: [`beltsim_runner`] for runs and
+//! studies, [`beltsim_analysis`] for check, convergence and bench. Every failure reaches
+//! [`exit_code`], the one place where exit codes are decided.
+
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use beltsim_analysis::{AnalysisError, AnalysisResult};
+use beltsim_runner::{RunError, RunResult};
+use beltsim_study::Share;
 use clap::{Parser, Subcommand, ValueEnum};
 
 /// Granular discs on a vibrating conveyor belt (Gallas, Herrmann & Sokolowski 1993).
@@ -88,7 +88,7 @@ enum Command {
         /// Run only the runs with id % COUNT == INDEX and write partials/task-INDEX.bin instead
         /// of the results (what each Slurm array task runs).
         #[arg(long, value_name = "INDEX/COUNT", value_parser = parse_share)]
-        share: Option<beltsim_ensemble::partial::Share>,
+        share: Option<Share>,
     },
     /// Merge the partial aggregates of a study run in shares (a Slurm job array) into its
     /// results.json, results.csv, plots and study.rrd.
@@ -101,13 +101,13 @@ enum Command {
     },
     /// One run of a study (started by the coordinator).
     #[command(hide = true)]
-    Worker(beltsim_ensemble::worker::WorkerArgs),
+    Worker(beltsim_runner::worker::WorkerArgs),
     /// The aggregator of a study (started by the coordinator).
     #[command(hide = true)]
-    Aggregator(beltsim_ensemble::aggregator::AggregatorArgs),
+    Aggregator(beltsim_runner::aggregator::AggregatorArgs),
     /// Error against run time: statistical error of V_x and the profiles against the window and
     /// the seeds, and the integration error of Gear 5, Gear 6 and Verlet against dt and wall time.
-    Convergence(convergence::Args),
+    Convergence(beltsim_analysis::convergence::Args),
     /// Measure the kernel's speed in particle-steps per second (single thread).
     Bench {
         /// Print a JSON array instead of a table.
@@ -137,23 +137,75 @@ enum Launcher {
     Slurm,
 }
 
-fn parse_share(s: &str) -> Result<beltsim_ensemble::partial::Share, String> {
-    beltsim_ensemble::partial::Share::parse(s)
+fn parse_share(s: &str) -> Result<Share, String> {
+    Share::parse(s)
 }
 
-/// Exit codes: 0 success, 1 I/O or internal error, 2 invalid input (scene, refused time
-/// step), 3 a run aborted by a guard.
+/// A failure of any command, as the libraries type it.
+#[derive(Debug)]
+enum Failure {
+    /// Of a run, a study or a merge.
+    Run(RunError),
+    /// Of an analysis.
+    Analysis(AnalysisError),
+}
+
+impl From<RunError> for Failure {
+    fn from(e: RunError) -> Self {
+        Failure::Run(e)
+    }
+}
+
+impl From<AnalysisError> for Failure {
+    fn from(e: AnalysisError) -> Self {
+        Failure::Analysis(e)
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::Run(e) => write!(f, "{e:#}"),
+            Failure::Analysis(e) => write!(f, "{e:#}"),
+        }
+    }
+}
+
+/// Exit codes: 0 success, 1 I/O or internal error, 2 invalid input (scene, study, refused time
+/// step), 3 a run aborted by a guard, an incomplete study, or an interrupted one.
+fn exit_code(e: &Failure) -> u8 {
+    match e {
+        Failure::Run(RunError::Input(_)) | Failure::Analysis(AnalysisError::Input(_)) => 2,
+        Failure::Run(RunError::Aborted(_) | RunError::Interrupted) => 3,
+        Failure::Run(RunError::Internal(_)) | Failure::Analysis(AnalysisError::Internal(_)) => 1,
+    }
+}
+
+fn run_result(r: RunResult<()>) -> Result<(), Failure> {
+    r.map_err(Failure::from)
+}
+
+fn analysis_result(r: AnalysisResult<()>) -> Result<(), Failure> {
+    r.map_err(Failure::from)
+}
+
+fn internal(r: anyhow::Result<()>) -> Result<(), Failure> {
+    r.map_err(|e| Failure::Run(RunError::Internal(e)))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Check { scene, set } => check::run(&scene, &set),
+        Command::Check { scene, set } => {
+            analysis_result(beltsim_analysis::check::run(&scene, &set))
+        }
         Command::RunOne {
             scene,
             seed,
             set,
             out,
             quiet,
-        } => run_one::run(&scene, seed, &set, out, quiet),
+        } => run_result(beltsim_runner::run_one::run(&scene, seed, &set, out, quiet)),
         Command::Run {
             study,
             jobs,
@@ -168,37 +220,37 @@ fn main() -> ExitCode {
             wait,
             share,
         } => {
-            let args = beltsim_ensemble::coordinator::RunArgs {
+            let args = beltsim_runner::options::RunArgs {
                 study,
                 resume,
-                jobs: jobs.unwrap_or_else(default_jobs),
+                jobs: jobs.unwrap_or_else(beltsim_analysis::default_jobs),
                 out,
                 connect,
                 profile,
                 quiet,
                 share,
             };
-            match launcher {
-                Launcher::Local => study_cmd::run(args),
-                Launcher::Slurm => slurm_cmd::run(
+            run_result(match launcher {
+                Launcher::Local => beltsim_runner::launch::study(args),
+                Launcher::Slurm => beltsim_runner::launch::slurm_study(
                     args,
-                    beltsim_ensemble::slurm::SlurmArgs {
+                    beltsim_runner::slurm::SlurmArgs {
                         tasks,
                         sbatch_args: sbatch_arg,
                         wait,
                         quiet,
                     },
                 ),
-            }
+            })
         }
-        Command::Aggregate { dir, quiet } => aggregate_cmd::run(&dir, quiet),
-        Command::Worker(args) => match beltsim_ensemble::worker::run(&args) {
+        Command::Aggregate { dir, quiet } => run_result(beltsim_runner::launch::merge(&dir, quiet)),
+        Command::Worker(args) => match beltsim_runner::worker::run(&args) {
             Ok(0) => Ok(()),
-            Ok(c) => return ExitCode::from(c as u8),
-            Err(e) => Err(e),
+            Ok(c) => return ExitCode::from(u8::try_from(c).unwrap_or(1)),
+            Err(e) => internal(Err(e)),
         },
-        Command::Aggregator(args) => beltsim_ensemble::aggregator::run(&args),
-        Command::Convergence(args) => convergence::run(&args),
+        Command::Aggregator(args) => internal(beltsim_runner::aggregator::run(&args)),
+        Command::Convergence(args) => analysis_result(beltsim_analysis::convergence::run(&args)),
         Command::Bench {
             json,
             quick,
@@ -207,41 +259,19 @@ fn main() -> ExitCode {
             scaling,
         } => {
             if telemetry || scaling {
-                bench::run_ensemble(json, quick, telemetry, scaling)
+                internal(beltsim_runner::bench::run_ensemble(
+                    json, quick, telemetry, scaling,
+                ))
             } else {
-                bench::run(json, quick, filter.as_deref())
+                internal(beltsim_analysis::bench::run(json, quick, filter.as_deref()))
             }
         }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {e}");
             ExitCode::from(exit_code(&e))
         }
-    }
-}
-
-/// Default number of concurrent workers or threads: the number of cores.
-pub fn default_jobs() -> usize {
-    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-}
-
-/// Typed failures that decide the exit code.
-#[derive(Debug, thiserror::Error)]
-pub enum Failure {
-    /// Invalid input: a scene error or a refused time step.
-    #[error("{0}")]
-    Input(String),
-    /// A run stopped by a guard.
-    #[error("{0}")]
-    Aborted(String),
-}
-
-fn exit_code(e: &anyhow::Error) -> u8 {
-    match e.downcast_ref::<Failure>() {
-        Some(Failure::Input(_)) => 2,
-        Some(Failure::Aborted(_)) => 3,
-        None => 1,
     }
 }

@@ -149,7 +149,8 @@ fn bad_shares_and_launcher_options_are_refused() {
         &["run", "--launcher", "slurm", "--share", "0/2"],
         &[&s, Path::new("--out"), &dir.join("o")],
     );
-    assert_eq!(o.status.code(), Some(1));
+    // A misuse of the command line is invalid input.
+    assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--share"));
     let o = beltsim(&["aggregate"], &[&dir]);
     assert_eq!(o.status.code(), Some(1));

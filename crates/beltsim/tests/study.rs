@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use beltsim_ensemble::results;
-use beltsim_ensemble::stats::{PointStats, RunRecord, RECORD_VERSION};
-use beltsim_ensemble::study::{Plan, RunSpec};
+use beltsim_output::results;
+use beltsim_output::{PointStats, RunRecord, RECORD_VERSION};
 use beltsim_physics::{RunOutput, Simulation};
 use beltsim_scene::Scene;
+use beltsim_study::{Plan, RunSpec};
 use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSION};
 
 mod common;
@@ -98,7 +98,7 @@ fn aggregates_equal_a_direct_computation() {
     let s = study(&dir, "direct", &[20.0, 40.0, 60.0], 4, 4);
     let out = dir.join("out");
     run_study(&s, &out, 2);
-    let plan = beltsim_ensemble::load_plan(&out).expect("plan");
+    let plan = beltsim_study::load_plan(&out).expect("plan");
     assert_eq!(plan.runs.len(), 12);
     // Directly, in this process, from the same runs.
     let mut stats = vec![PointStats::default(); plan.points.len()];
@@ -106,7 +106,7 @@ fn aggregates_equal_a_direct_computation() {
         let rec = record(&plan, r, run_in_process(&plan, r));
         stats[r.point as usize].add(&rec);
     }
-    let rows = results::rows(&plan, &stats, 1.0);
+    let rows = results::rows(&plan, &stats);
     let got = results_json(&out);
     let got_rows = got["rows"].as_array().expect("rows");
     assert_eq!(got_rows.len(), rows.len());
@@ -240,7 +240,7 @@ fn killed_worker_is_retried_and_gives_the_undisturbed_result() {
     let res = results_json(&out);
     assert_eq!(res["failed_runs"].as_array().map(Vec::len), Some(0));
     assert_eq!(res["missing_runs"].as_array().map(Vec::len), Some(0));
-    let plan = beltsim_ensemble::load_plan(&out).expect("plan");
+    let plan = beltsim_study::load_plan(&out).expect("plan");
     let spec = &plan.runs[1];
     let rec = RunRecord::load(&out, spec).expect("load").expect("record");
     assert!(
@@ -501,7 +501,7 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
     let s = adaptive_study(&dir, "adaptive", "");
     let out = dir.join("out");
     run_study(&s, &out, 2);
-    let plan = beltsim_ensemble::load_plan(&out).expect("plan");
+    let plan = beltsim_study::load_plan(&out).expect("plan");
     assert_eq!(plan.runs.len(), 16, "8 possible seeds x 2 points");
     let report: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("adaptive.json")).expect("adaptive.json"),

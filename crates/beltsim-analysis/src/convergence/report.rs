@@ -1,0 +1,157 @@
+//! The files and the terminal report of `beltsim convergence`: CSV tables, the
+//! work-precision figures and recording, `convergence.json`.
+
+use std::path::Path;
+
+use anyhow::Result;
+use beltsim_output::atomic::write_atomic;
+use beltsim_output::plot::{self, log10, Curve};
+use beltsim_output::recorder::Recorder;
+use beltsim_output::tabular::write_rows_csv as write_csv;
+use serde::Serialize;
+
+use super::integration::{schemes, WpRow};
+use super::statistical::{StatRow, StatSummary};
+
+#[derive(Serialize)]
+pub(super) struct Report<'a> {
+    pub scene: String,
+    pub name: &'a str,
+    pub statistical: &'a [StatRow],
+    pub seeds_ladder: &'a [StatRow],
+    pub summary: &'a StatSummary,
+    pub collision: &'a [WpRow],
+    pub belt: &'a [WpRow],
+}
+
+/// Write the work-precision tables and figures into `out` and log them to `rec`.
+pub(super) fn work_precision(
+    out: &Path,
+    name: &str,
+    coll: &[WpRow],
+    belt: &[WpRow],
+    rec: &Recorder,
+) -> Result<()> {
+    write_csv(&out.join("work_precision_collision.csv"), coll)?;
+    write_csv(&out.join("work_precision_belt.csv"), belt)?;
+    for (rows, file, title, which) in [
+        (
+            coll,
+            "work_precision_collision.png",
+            "isolated collision: restitution error against wall time per collision",
+            "collision",
+        ),
+        (
+            belt,
+            "work_precision_belt.png",
+            "belt scene: rms position error after 1/4 cycle against wall time",
+            "belt-trajectory",
+        ),
+    ] {
+        let curves: Vec<Curve> = schemes()
+            .iter()
+            .map(|s| {
+                let r: Vec<&WpRow> = rows
+                    .iter()
+                    .filter(|r| r.case == which && r.scheme == s.name() && r.outcome == "ok")
+                    .collect();
+                Curve {
+                    label: s.name().into(),
+                    x: r.iter().map(|r| log10(r.wall_s)).collect(),
+                    y: r.iter().map(|r| log10(r.error)).collect(),
+                    err: vec![],
+                }
+            })
+            .collect();
+        plot::write_png(
+            &out.join(file),
+            &format!("{name}: {title}"),
+            "log10 wall time [s]",
+            "log10 error",
+            &curves,
+        )?;
+        for r in rows.iter().filter(|r| r.case == which && r.outcome == "ok") {
+            rec.point_series(
+                &format!("work_precision/{which}/{}", r.scheme),
+                "log10_wall_time",
+                log10(r.wall_s),
+                log10(r.error),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Write `convergence.json` and print the summary.
+pub(super) fn finish(out: &Path, report: &Report<'_>) -> Result<()> {
+    write_atomic(
+        &out.join("convergence.json"),
+        &serde_json::to_vec_pretty(report)?,
+    )?;
+    print_report(out, report);
+    Ok(())
+}
+
+fn print_report(out: &Path, r: &Report<'_>) {
+    let s = r.summary;
+    println!("statistical error of V_x ({} seeds):", s.seeds);
+    println!(
+        "  {:>8} {:>10} {:>10} {:>12} {:>12} {:>12} {:>10}",
+        "cycles", "sim [s]", "core [s]", "V_x [m/s]", "sem across", "sem within", "rho rel"
+    );
+    for x in r.statistical {
+        println!(
+            "  {:>8} {:>10.3} {:>10.2} {:>12.5} {:>12.2e} {:>12.2e} {:>10.3}",
+            x.window_cycles,
+            x.sim_time_s,
+            x.core_s,
+            x.vx_m_s,
+            x.sem_across_m_s,
+            x.sem_within_m_s,
+            x.rho_rel_sem
+        );
+    }
+    println!(
+        "  fit sem = {:.3e} T^{:.3} (T in cycles); correlation time {:.4} s (blocking {})",
+        s.fit_prefactor_m_s,
+        s.fit_exponent,
+        s.correlation_time_s,
+        if s.blocking_converged {
+            "converged"
+        } else {
+            "not converged: a lower bound"
+        }
+    );
+    println!(
+        "  target sem {:.2e} m/s: window {:.0} cycles (fit) / {:.0} cycles (1/sqrt(T)) with {} seeds, {:.0} core-s; or {:.0} seeds at {} cycles",
+        s.target_sem_m_s,
+        s.projected_window_cycles_fit,
+        s.projected_window_cycles_sqrt,
+        s.seeds,
+        s.projected_core_s,
+        s.projected_seeds,
+        s.window_cycles
+    );
+    for (title, rows) in [("isolated collision", r.collision), ("belt scene", r.belt)] {
+        println!("{title}: work-precision");
+        println!(
+            "  {:<16} {:<7} {:>10} {:>9} {:>8} {:>10} {:>10} {:>10} {:>10}",
+            "case", "scheme", "dt [s]", "steps", "outcome", "error", "error2", "noise", "wall [s]"
+        );
+        for x in rows {
+            println!(
+                "  {:<16} {:<7} {:>10.3e} {:>9.0} {:>8} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e}",
+                x.case,
+                x.scheme,
+                x.dt_s,
+                x.steps_per_unit,
+                x.outcome,
+                x.error,
+                x.error2,
+                x.noise,
+                x.wall_s
+            );
+        }
+    }
+    println!("written to {}", out.display());
+}

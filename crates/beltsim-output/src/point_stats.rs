@@ -1,0 +1,128 @@
+//! Ensemble statistics of one point of a study, mergeable: what each run contributes
+//! ([`Contribution`]) and their running sums ([`PointStats`]).
+
+use beltsim_stats::Running;
+use serde::{Deserialize, Serialize};
+
+use crate::record::RunRecord;
+
+/// Ensemble statistics of one point, mergeable.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointStats {
+    /// V_x of each run (m/s), across seeds.
+    pub vx: Running,
+    /// Sum over runs of the squared within-run standard error of V_x.
+    pub vx_within_var_sum: f64,
+    /// Samples behind all runs.
+    pub samples: u64,
+    /// rho per bin across seeds.
+    pub rho: Vec<Running>,
+    /// u_x per bin across the seeds that saw the bin.
+    pub ux: Vec<Running>,
+    /// Runs included.
+    pub run_ids: Vec<u32>,
+}
+
+/// What one run adds to its point's statistics: the figures [`PointStats::add`] takes from its
+/// record, kept so that statistics can be rebuilt in run order without the records (the partial
+/// aggregates of a study run in shares carry them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Contribution {
+    /// Run id.
+    pub run: u32,
+    /// Point index.
+    pub point: u32,
+    /// The run's mean V_x (m/s).
+    pub vx: f64,
+    /// Its blocking standard error (m/s; NaN when the series is too short).
+    pub vx_sem_within: f64,
+    /// Samples of its averaging window.
+    pub samples: u64,
+    /// rho per bin (1/`<d>`^2).
+    pub rho: Vec<f64>,
+    /// u_x per bin (m/s); `None` where no disc was seen.
+    pub ux: Vec<Option<f64>>,
+}
+
+impl Contribution {
+    /// The contribution of a record.
+    pub fn of(r: &RunRecord) -> Contribution {
+        Contribution {
+            run: r.run.id,
+            point: r.run.point,
+            vx: r.vx_mean(),
+            vx_sem_within: r.vx_sem_within(),
+            samples: r.samples(),
+            rho: r.rho(),
+            ux: r.ux(),
+        }
+    }
+}
+
+impl PointStats {
+    /// Add one run.
+    pub fn add(&mut self, r: &RunRecord) {
+        self.add_contribution(&Contribution::of(r));
+    }
+
+    /// Add one run's contribution (the same arithmetic as [`PointStats::add`] of its record).
+    pub fn add_contribution(&mut self, c: &Contribution) {
+        self.vx.push(c.vx);
+        let w = c.vx_sem_within;
+        if w.is_finite() {
+            self.vx_within_var_sum += w * w;
+        }
+        self.samples += c.samples;
+        let rho = &c.rho;
+        let ux = &c.ux;
+        if self.rho.len() < rho.len() {
+            self.rho.resize(rho.len(), Running::default());
+            self.ux.resize(rho.len(), Running::default());
+        }
+        for (k, v) in rho.iter().enumerate() {
+            self.rho[k].push(*v);
+        }
+        for (k, v) in ux.iter().enumerate() {
+            if let Some(v) = v {
+                self.ux[k].push(*v);
+            }
+        }
+        self.run_ids.push(c.run);
+    }
+
+    /// Combine with the statistics of other runs of the same point.
+    pub fn merge(&self, o: &PointStats) -> PointStats {
+        let bins = self.rho.len().max(o.rho.len());
+        let get = |v: &Vec<Running>, k: usize| v.get(k).copied().unwrap_or_default();
+        let mut ids = self.run_ids.clone();
+        ids.extend(&o.run_ids);
+        ids.sort_unstable();
+        PointStats {
+            vx: self.vx.merge(&o.vx),
+            vx_within_var_sum: self.vx_within_var_sum + o.vx_within_var_sum,
+            samples: self.samples + o.samples,
+            rho: (0..bins)
+                .map(|k| get(&self.rho, k).merge(&get(&o.rho, k)))
+                .collect(),
+            ux: (0..bins)
+                .map(|k| get(&self.ux, k).merge(&get(&o.ux, k)))
+                .collect(),
+            run_ids: ids,
+        }
+    }
+
+    /// Standard error of the mean V_x across seeds (NaN for one seed).
+    pub fn vx_sem(&self) -> f64 {
+        self.vx.sem()
+    }
+
+    /// Standard error of the mean V_x from the runs' own blocking errors,
+    /// `sqrt(sum sem_i^2) / n`: the error the time averaging alone leaves.
+    pub fn vx_sem_within(&self) -> f64 {
+        if self.vx.n == 0 {
+            f64::NAN
+        } else {
+            self.vx_within_var_sum.sqrt() / self.vx.n as f64
+        }
+    }
+}

@@ -1,0 +1,79 @@
+//! A study's output folder: its plan (written once; a folder that holds another study's plan
+//! is refused) and the telemetry identity of each invocation, kept so that a resumed study can
+//! clean up what a killed one left in shared memory.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use beltsim_output::atomic::write_atomic;
+use beltsim_study::{load_plan, plan_bytes, Plan, PLAN_FILE};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{RunError, RunResult};
+use crate::options::RunArgs;
+
+/// Telemetry identity of one invocation, kept in the output folder so that a resumed study can
+/// clean up what a killed one left in shared memory.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub(crate) struct TelemetryInfo {
+    /// iceoryx2 service prefix of the invocation.
+    pub prefix: String,
+    /// Random tag every message of the invocation carries.
+    pub tag: u64,
+    /// Process id of its coordinator.
+    pub pid: u32,
+}
+
+/// A tag distinct across invocations: SplitMix64 of the time and the pid.
+pub(crate) fn unique_tag() -> u64 {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let mut z = t ^ (u64::from(std::process::id()) << 32) ^ 0x9E37_79B9_7F4A_7C15;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Prepare the output folder and the plan (new study, or resume): `plan.json` is written once,
+/// and a folder that holds another study's plan is refused.
+pub fn prepare(args: &RunArgs) -> RunResult<(PathBuf, Plan)> {
+    if let Some(dir) = &args.resume {
+        let plan = load_plan(dir).map_err(|e| RunError::Input(e.to_string()))?;
+        return Ok((dir.clone(), plan));
+    }
+    let study = args
+        .study
+        .as_ref()
+        .ok_or_else(|| RunError::Input("give a study file, or --resume DIR".into()))?;
+    let plan = Plan::load(study, args.profile.as_deref())?;
+    let dir = args
+        .out
+        .clone()
+        .or_else(|| Plan::default_output(study))
+        .unwrap_or_else(|| PathBuf::from("out").join(&plan.name));
+    std::fs::create_dir_all(dir.join("runs"))
+        .with_context(|| format!("cannot create {}", dir.display()))?;
+    let plan_path = dir.join(PLAN_FILE);
+    if plan_path.exists() {
+        let old = load_plan(&dir).map_err(anyhow::Error::from)?;
+        if old.runs != plan.runs || old.points != plan.points || old.scene_file != plan.scene_file {
+            return Err(RunError::Input(format!(
+                "{} holds another study's results; use another --out, or --resume {} to finish it",
+                dir.display(),
+                dir.display()
+            )));
+        }
+    } else {
+        let bytes = plan_bytes(&plan).context("serialise the plan")?;
+        write_atomic(&plan_path, &bytes)?;
+    }
+    Ok((dir, plan))
+}
+
+/// Whether the coordinator of an earlier invocation still runs (its pid names a beltsim process).
+pub(crate) fn old_alive(pid: u32) -> bool {
+    std::fs::read(format!("/proc/{pid}/cmdline"))
+        .map(|c| String::from_utf8_lossy(&c).contains("beltsim"))
+        .unwrap_or(false)
+}

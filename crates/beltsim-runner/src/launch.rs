@@ -1,0 +1,123 @@
+//! The runner's front doors, one per user command: a study on this machine, a study on Slurm,
+//! and the merge of a study run in shares. Each prints its summary and returns a typed error.
+
+use std::path::Path;
+
+use anyhow::Context;
+use beltsim_output::merge::merge_partials;
+use beltsim_output::results;
+use beltsim_output::table::{print_missing, print_table};
+
+use crate::coordinator;
+use crate::error::{RunError, RunResult};
+use crate::options::RunArgs;
+use crate::slurm::{self, SlurmArgs};
+
+/// `beltsim run STUDY`: the study through the coordinator, and a summary table at the end.
+pub fn study(args: RunArgs) -> RunResult<()> {
+    let quiet = args.quiet;
+    let o = coordinator::run(&args)?;
+    if !quiet {
+        print_table(&o.results, &o.dir);
+    }
+    if !o.results.failed_runs.is_empty() {
+        eprintln!(
+            "{} runs failed: {:?}",
+            o.results.failed_runs.len(),
+            o.results.failed_runs
+        );
+    }
+    if o.interrupted {
+        return Err(RunError::Interrupted);
+    }
+    Ok(())
+}
+
+/// `beltsim aggregate DIR`: the partial aggregates of a study's array tasks merged into its
+/// results; missing runs reported by task, with the command that finishes them.
+pub fn merge(dir: &Path, quiet: bool) -> RunResult<()> {
+    let a = merge_partials(dir)?;
+    if !quiet {
+        print_table(&a.results, dir);
+        eprintln!(
+            "merged {} partial aggregates of {} tasks (checked against the run records; \
+             the tasks' statistics merged directly agree to {:.1e} relative)",
+            a.partials, a.tasks, a.max_rel_diff_merge
+        );
+    }
+    print_missing(&a);
+    if a.complete() {
+        return Ok(());
+    }
+    let r = &a.results;
+    Err(RunError::Aborted(format!(
+        "study incomplete: {} of {} runs missing",
+        r.missing_runs.len(),
+        r.missing_runs.len() + r.runs.len() + r.failed_runs.len()
+    )))
+}
+
+/// `beltsim run STUDY --launcher slurm`: submit the study as a Slurm job array and a dependent
+/// aggregate job; with `--wait`, wait for them and print the results.
+pub fn slurm_study(args: RunArgs, opts: SlurmArgs) -> RunResult<()> {
+    let s = slurm::submit(&args, &opts)?;
+    let dir = s.dir.display().to_string();
+    let sub = &s.submission;
+    let mut ids: Vec<&str> = sub.array_job.iter().map(String::as_str).collect();
+    ids.push(&sub.aggregate_job);
+    match &sub.array_job {
+        Some(job) => println!(
+            "submitted study {} to Slurm: array job {job} (tasks {} of {}), aggregate job {}",
+            s.plan.name,
+            slurm::array_spec(&sub.array_tasks),
+            s.tasks,
+            sub.aggregate_job
+        ),
+        None => println!(
+            "every task of study {} has finished: submitted aggregate job {} only",
+            s.plan.name, sub.aggregate_job
+        ),
+    }
+    if !opts.quiet {
+        println!(
+            "  follow:  squeue -j {}   (logs in {dir}/slurm/)",
+            ids.join(",")
+        );
+        println!(
+            "  results: {dir}/results.json once job {} has ended (or: beltsim aggregate {dir})",
+            sub.aggregate_job
+        );
+        println!("  resume:  beltsim run --resume {dir} --launcher slurm");
+    }
+    if !opts.wait {
+        return Ok(());
+    }
+    slurm::wait(sub)?;
+    // The aggregate job wrote results.json, unless it failed before.
+    let path = s.dir.join("results.json");
+    let fresh = std::fs::metadata(&path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .is_some_and(|t| t.as_secs() + 60 >= sub.submitted_unix_s);
+    if !fresh {
+        return Err(RunError::Internal(anyhow::anyhow!(
+            "the aggregate job {} ended without writing {}: see {dir}/slurm/aggregate-{}.log",
+            sub.aggregate_job,
+            path.display(),
+            sub.aggregate_job
+        )));
+    }
+    let r = results::read(&s.dir).context("the aggregate job's results")?;
+    if !args.quiet {
+        print_table(&r, &s.dir);
+    }
+    if !r.missing_runs.is_empty() {
+        return Err(RunError::Aborted(format!(
+            "study incomplete: {} runs missing (see {dir}/slurm/aggregate-{}.log); finish it with: beltsim run --resume {dir} --launcher slurm",
+            r.missing_runs.len(),
+            sub.aggregate_job
+        )));
+    }
+    Ok(())
+}
