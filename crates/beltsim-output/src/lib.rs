@@ -5,13 +5,15 @@
 //! ([`summary`]), the run records a study's workers persist ([`record`]), the mergeable
 //! ensemble statistics of a point ([`point_stats`]), a study's results files ([`results`]),
 //! the partial aggregates of a study run in shares and their merge ([`partial`], [`merge`]),
-//! figures ([`plot`], [`figures`]), the Rerun recording ([`recorder`], [`study_log`]), the
+//! figures ([`plot`], [`figures`]), the Rerun recording ([`recorder`], [`study_log`]) and its viewer layout ([`blueprint`]), the
 //! terminal progress ([`progress`]) and end-of-study tables ([`table`]), CSV of serde rows
 //! ([`tabular`]), and the one atomic file writer ([`atomic`]). The only crate of the workspace that depends on rerun.
 
 #![forbid(unsafe_code)]
 
 pub mod atomic;
+pub mod blueprint;
+pub mod envelope;
 pub mod figures;
 pub mod merge;
 pub mod partial;

@@ -22,13 +22,13 @@ use beltsim_study::{plan_digest, Plan, Share};
 use beltsim_telemetry::Counters;
 
 use crate::atomic::write_atomic;
+use crate::envelope;
 use crate::point_stats::{Contribution, PointStats};
-use crate::record::RunRecord;
 use crate::results::{self, Results};
 
-/// Format version of the partial aggregates (2: the runs covered are those of the
-/// contributions, no longer a list of their own).
-pub const PARTIAL_VERSION: u32 = 2;
+/// Format version of the partial aggregates (3: sealed with a checksum of the payload,
+/// [`crate::envelope`]; 2: the runs covered are those of the contributions).
+pub const PARTIAL_VERSION: u32 = 3;
 
 /// Folder of the partial aggregates and the per-task recordings, in a study's output folder.
 pub const PARTIALS_DIR: &str = "partials";
@@ -80,10 +80,6 @@ pub struct Partial {
     pub telemetry: Option<Counters>,
 }
 
-fn config() -> bincode::config::Configuration {
-    bincode::config::standard()
-}
-
 impl Partial {
     /// Compute share `share`'s partial aggregate from the run records in `dir` and write it
     /// atomically to [`partial_path`].
@@ -98,7 +94,7 @@ impl Partial {
         let mut contributions = Vec::new();
         let mut missing = Vec::new();
         for r in plan.runs.iter().filter(|r| share.contains(r.id)) {
-            match RunRecord::load(dir, r)? {
+            match results::load_record(plan, dir, r)? {
                 Some(rec) => {
                     let c = Contribution::of(&rec);
                     stats[r.point as usize].add_contribution(&c);
@@ -129,8 +125,7 @@ impl Partial {
             std::fs::create_dir_all(parent)
                 .with_context(|| format!("cannot create {}", parent.display()))?;
         }
-        let bytes =
-            bincode::serde::encode_to_vec(&p, config()).context("encode partial aggregate")?;
+        let bytes = envelope::seal(&p, PARTIAL_VERSION).context("encode partial aggregate")?;
         write_atomic(&path, &bytes)?;
         Ok(p)
     }
@@ -139,8 +134,7 @@ impl Partial {
     pub fn load(path: &Path) -> Result<Partial> {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let (p, _): (Partial, usize) = bincode::serde::decode_from_slice(&bytes, config())
-            .with_context(|| format!("{}: not a partial aggregate", path.display()))?;
+        let p: Partial = envelope::open(&bytes, PARTIAL_VERSION, path, "partial aggregate")?;
         if p.version != PARTIAL_VERSION {
             bail!(
                 "{}: partial aggregate of format version {}, this beltsim reads version {}",

@@ -14,11 +14,12 @@ use serde::{Deserialize, Serialize};
 use beltsim_study::RunSpec;
 
 use crate::atomic::write_atomic;
+use crate::envelope;
 use crate::run_metrics::{self, ProfileScale};
 
-/// Format version of the run records: 2 since the energy ledger records the largest kinetic
-/// energy of the phase (version 1 records do not decode into it).
-pub const RECORD_VERSION: u32 = 2;
+/// Format version of the run records: 3 since a record is sealed with a checksum of its
+/// payload ([`crate::envelope`]); 2 added the energy ledger's largest kinetic energy.
+pub const RECORD_VERSION: u32 = 3;
 
 /// What a worker persists.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -51,20 +52,15 @@ pub fn failure_path(dir: &Path, run: u32) -> PathBuf {
     record_path(dir, run).with_extension("failed.txt")
 }
 
-fn config() -> bincode::config::Configuration {
-    bincode::config::standard()
-}
-
 impl RunRecord {
-    /// Write atomically (temporary file, rename): a killed worker leaves either the whole record
-    /// or none. There is no fsync: after a power loss a record may be torn, and a torn record
-    /// fails to decode and is redone on resume.
+    /// Write atomically ([`write_atomic`]): a killed worker leaves either the whole record or
+    /// none; a record torn some other way fails its checksum and is redone on resume.
     pub fn save(&self, dir: &Path) -> Result<PathBuf> {
         let path = record_path(dir, self.run.id);
         if let Some(p) = path.parent() {
             std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
         }
-        let bytes = bincode::serde::encode_to_vec(self, config()).context("encode run record")?;
+        let bytes = envelope::seal(self, RECORD_VERSION).context("encode run record")?;
         write_atomic(&path, &bytes)?;
         Ok(path)
     }
@@ -77,17 +73,9 @@ impl RunRecord {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
         };
-        // The version leads the record: a record of another format version is named as such
-        // instead of failing somewhere inside its fields.
-        let (version, _): (u32, usize) = bincode::serde::decode_from_slice(&bytes, config())
-            .with_context(|| format!("{}: not a run record", path.display()))?;
-        anyhow::ensure!(
-            version == RECORD_VERSION,
-            "{}: a run record of format version {version}; this beltsim reads version {RECORD_VERSION}",
-            path.display()
-        );
-        let (r, _): (RunRecord, usize) = bincode::serde::decode_from_slice(&bytes, config())
-            .with_context(|| format!("{}: not a run record", path.display()))?;
+        // The version leads the record and a checksum guards its payload: another format
+        // version is named as such, a corrupt file as corrupt.
+        let r: RunRecord = envelope::open(&bytes, RECORD_VERSION, &path, "run record")?;
         anyhow::ensure!(
             r.version == RECORD_VERSION && r.run == *run,
             "{}: record of another run or version ({:?}, version {})",
@@ -153,12 +141,13 @@ mod version_tests {
         };
         let path = record_path(&dir, 0);
         std::fs::create_dir_all(path.parent().expect("parent")).expect("dir");
-        let mut bytes = bincode::serde::encode_to_vec(1u32, config()).expect("encode");
+        let mut bytes =
+            bincode::serde::encode_to_vec(1u32, bincode::config::standard()).expect("encode");
         bytes.extend([0u8; 16]);
         std::fs::write(&path, bytes).expect("write");
         let e = RunRecord::load(&dir, &run).expect_err("old record");
         assert!(
-            format!("{e:#}").contains("format version 1; this beltsim reads version 2"),
+            format!("{e:#}").contains("format version 1; this beltsim reads version 3"),
             "{e:#}"
         );
         let _ = std::fs::remove_dir_all(&dir);

@@ -21,7 +21,7 @@ use beltsim_output::results::{self, Results};
 use beltsim_study::{in_share, load_plan, Plan, Share};
 use beltsim_telemetry::Receiver;
 
-use crate::command::Command;
+use crate::command::{Command, Report, HEARTBEAT_PERIOD_S};
 use crate::live::Live;
 
 /// Arguments of the hidden `aggregator` subcommand, which the coordinator builds.
@@ -81,6 +81,18 @@ fn read_commands() -> mpsc::Receiver<Input> {
     rx
 }
 
+/// Tell the coordinator (on stdout) which runs were heard from: its watchdog restarts a run
+/// that falls silent. A closed stdout (the coordinator is gone) is not an error here.
+fn report_heartbeats(live: &mut Live) {
+    let mut out = std::io::stdout().lock();
+    for h in live.take_heartbeats() {
+        if writeln!(out, "{}", Report::Alive(h)).is_err() {
+            return;
+        }
+    }
+    let _ = out.flush();
+}
+
 /// Run the aggregator until the coordinator says `done` or goes away.
 pub fn run(args: &AggregatorArgs) -> Result<()> {
     let plan = load_plan(&args.dir)?;
@@ -90,7 +102,7 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("cannot create {}", parent.display()))?;
     }
-    let rec = Recorder::open(&rrd, &plan.name, args.connect.as_deref())?;
+    let rec = Recorder::open_study(&rrd, &plan, args.connect.as_deref())?;
     let name = plan.name.clone();
     let runs = plan.runs.clone();
     let mut live = Live::new(plan, args.tag);
@@ -104,8 +116,9 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
         }
     }
     let commands = read_commands();
-    println!("ready");
+    println!("{}", Report::Ready);
     std::io::stdout().flush().ok();
+    let mut last_heartbeat = Instant::now();
 
     let mut bar = Board::new(&name, !args.quiet);
     let mut last_log = Instant::now();
@@ -127,10 +140,15 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
                 Input::Command(c) => live.command(c, &rec, &args.dir)?,
             }
         }
+        if last_heartbeat.elapsed().as_secs_f64() >= HEARTBEAT_PERIOD_S {
+            last_heartbeat = Instant::now();
+            report_heartbeats(&mut live);
+        }
         if last_log.elapsed() > Duration::from_millis(500) || finished {
             last_log = Instant::now();
             let (done, failed) = live.ended();
             rec.counters(&Recorder::study_counters(done, failed, live.counters()))?;
+            live.log_runs(&rec)?;
             let (f, s) = live.status();
             bar.update(f.min(0.999), &s, &live.rows());
         }
@@ -139,6 +157,7 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
     receiver.drain(|h, p| {
         let _ = live.accept(h, p, &rec, &args.dir);
     })?;
+    live.finish_log(&rec)?;
     let (f, s) = live.status();
     bar.update(f, &s, &[]);
     bar.finish();

@@ -1,6 +1,7 @@
-//! The coordinator's commands to its aggregator, one per line on the aggregator's stdin. Both
-//! ends use this type: the coordinator writes a command with `Display`, the aggregator reads it
-//! with `FromStr`, so the two cannot drift apart.
+//! The two directions between the coordinator and its aggregator, one message per line: the
+//! coordinator's [`Command`]s on the aggregator's stdin, and the aggregator's [`Report`]s on its
+//! stdout. Both ends use these types: one writes with `Display`, the other reads with `FromStr`,
+//! so the two cannot drift apart.
 
 use std::fmt;
 use std::str::FromStr;
@@ -69,6 +70,64 @@ impl FromStr for Command {
             ["failed", run] => Command::Failed { run: num(run)? },
             ["skip", run] => Command::Skip { run: num(run)? },
             ["done"] => Command::Done,
+            _ => return Err(bad()),
+        })
+    }
+}
+
+/// What the aggregator tells the coordinator, one per line on the aggregator's stdout: that it
+/// has subscribed, then, at most every [`HEARTBEAT_PERIOD_S`] seconds, the runs it heard from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Report {
+    /// `ready`: subscribed; workers may start.
+    Ready,
+    /// `alive RUN ATTEMPT CYCLE SIM_TIME`: the latest accepted message of a run.
+    Alive(Heartbeat),
+}
+
+/// How often the aggregator reports the runs it heard from (s).
+pub const HEARTBEAT_PERIOD_S: f64 = 1.0;
+
+/// A run's latest accepted message.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Heartbeat {
+    /// Run id.
+    pub run: u32,
+    /// Attempt that sent it.
+    pub attempt: u32,
+    /// Shaking cycles done (0 while settling).
+    pub cycle: u64,
+    /// Simulated time of the run's phase (s).
+    pub sim_time_s: f64,
+}
+
+impl fmt::Display for Report {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Report::Ready => f.write_str("ready"),
+            Report::Alive(h) => write!(
+                f,
+                "alive {} {} {} {:e}",
+                h.run, h.attempt, h.cycle, h.sim_time_s
+            ),
+        }
+    }
+}
+
+impl FromStr for Report {
+    type Err = BadCommand;
+
+    fn from_str(line: &str) -> Result<Self, Self::Err> {
+        let bad = || BadCommand(line.to_string());
+        let parts: Vec<&str> = line.split_whitespace().collect();
+        Ok(match parts.as_slice() {
+            ["ready"] => Report::Ready,
+            ["alive", run, attempt, cycle, time] => Report::Alive(Heartbeat {
+                run: run.parse().map_err(|_| bad())?,
+                attempt: attempt.parse().map_err(|_| bad())?,
+                cycle: cycle.parse().map_err(|_| bad())?,
+                sim_time_s: time.parse().map_err(|_| bad())?,
+            }),
             _ => return Err(bad()),
         })
     }

@@ -3,7 +3,10 @@
 //! seed), and ends the study. `--resume DIR` runs only what has no record yet.
 
 use std::collections::VecDeque;
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitStatus;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
@@ -12,15 +15,15 @@ use beltsim_output::partial::{self, Partial};
 use beltsim_output::record::{failure_path, record_path, RunRecord};
 use beltsim_output::results::{self, Results};
 use beltsim_study::in_share;
-use beltsim_telemetry::{any_alive, remove_leftovers, remove_stale, Capacity, Owner};
+use beltsim_telemetry::{any_alive, remove_leftovers, remove_stale, Capacity, Owner, StopSignal};
 
 use crate::adaptive::Adaptive;
 use crate::aggregator;
-use crate::command::Command;
+use crate::command::{Command, Report};
 use crate::error::{RunError, RunResult};
-use crate::folder::{old_alive, prepare, unique_tag, TelemetryInfo};
+use crate::folder::{lock_folder, old_alive, prepare, unique_tag, TelemetryInfo};
 pub use crate::options::RunArgs;
-use crate::supervise::{kill, spawn_worker, start_aggregator, watch, Exit, Running};
+use crate::supervise::{start_aggregator, Worker};
 use crate::worker::EXIT_ABORTED;
 
 /// Outcome of a study.
@@ -30,13 +33,37 @@ pub struct Outcome {
     pub dir: PathBuf,
     /// The results.
     pub results: Results,
-    /// Whether the study was interrupted (Ctrl-C).
-    pub interrupted: bool,
+    /// The signal that interrupted the study (Ctrl-C, SIGTERM), if one did.
+    pub interrupted: Option<StopSignal>,
+}
+
+/// Longest sleep of the coordinator's loop between two looks at its workers (s): a worker's
+/// end is noticed within it.
+const POLL: Duration = Duration::from_millis(20);
+
+/// Path of run `run`'s notes on its attempts that did not give a record.
+pub fn attempts_path(dir: &Path, run: u32) -> PathBuf {
+    record_path(dir, run).with_extension("attempts.txt")
+}
+
+/// Append why attempt `attempt` of run `run` gave no record (a crash, a kill, a stall).
+fn note_attempt(dir: &Path, run: u32, attempt: u32, why: &str) {
+    let path = attempts_path(dir, run);
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| writeln!(f, "attempt {attempt}: {why}"));
+    if let Err(e) = written {
+        eprintln!("warning: cannot write {}: {e}", path.display());
+    }
 }
 
 /// Run a study to its end.
 pub fn run(args: &RunArgs) -> RunResult<Outcome> {
     let (dir, plan) = prepare(args)?;
+    // One invocation per folder (per share): a second one is refused with the holder's pid.
+    let _lock = lock_folder(&dir, args.share)?;
     if args.share.is_some() && plan.target.is_some() {
         return Err(RunError::Input(format!(
             "{}: adaptive studies ([study.target]) decide seeds from every run of a point, so \
@@ -103,89 +130,131 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
     let exe = std::env::current_exe().context("cannot find the beltsim executable")?;
     let mut agg = start_aggregator(&exe, &dir, &info, args)?;
 
-    let mut running: Vec<Running> = Vec::new();
+    let mut running: Vec<Worker> = Vec::new();
     let mut failed: Vec<u32> = Vec::new();
-    let mut interrupted = false;
-    let (exit_tx, exits) = std::sync::mpsc::channel::<Exit>();
+    let mut stop: Option<StopSignal> = None;
+    // The watchdog needs the aggregator's reports; without them it cannot judge a run.
+    let mut watchdog = true;
     while !queue.is_empty() || !running.is_empty() {
         while running.len() < jobs {
             let Some((run, attempt)) = queue.pop_front() else {
                 break;
             };
             agg.tell(Command::Start { run, attempt });
-            let child = spawn_worker(&exe, &dir, &info, run, attempt)?;
-            let pid = watch(child, exit_tx.clone());
-            running.push(Running { pid, run, attempt });
+            running.push(Worker::start(&exe, &dir, &info, run, attempt)?);
         }
-        // Sleep until a worker ends (at most 100 ms), then look for Ctrl-C / SIGTERM.
-        let exit = exits.recv_timeout(Duration::from_millis(100)).ok();
-        if !owner.wait(Duration::ZERO) {
-            interrupted = true;
+        // Sleep until the aggregator reports (at most POLL), then look at the workers and for
+        // Ctrl-C / SIGTERM.
+        let mut next = agg.reports.recv_timeout(POLL);
+        loop {
+            match next {
+                Ok(Some(Report::Alive(h))) => {
+                    if let Some(w) = running
+                        .iter_mut()
+                        .find(|w| w.run == h.run && w.attempt == h.attempt)
+                    {
+                        w.last_heard = Instant::now();
+                        w.last = Some(h);
+                    }
+                }
+                Ok(Some(Report::Ready)) => {}
+                Ok(None) | Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    if watchdog {
+                        eprintln!(
+                            "warning: the aggregator's reports ended; stalled runs are no longer detected"
+                        );
+                    }
+                    watchdog = false;
+                    break;
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => break,
+            }
+            next = agg.reports.recv_timeout(Duration::ZERO);
+        }
+        if let Some(sig) = owner.stop_requested() {
+            stop = Some(sig);
             break;
         }
-        let Some(Exit { pid, status }) = exit else {
-            continue;
-        };
-        let status = status.context("waiting for a worker")?;
-        let Some(k) = running.iter().position(|r| r.pid == pid) else {
-            continue;
-        };
-        let Running { run, attempt, .. } = running.swap_remove(k);
-        let spec = &plan.runs[run as usize];
-        let has_record = matches!(RunRecord::load(&dir, spec), Ok(Some(_)));
-        let mut ended = true;
-        if status.success() && has_record {
-            agg.tell(Command::Finished { run });
-        } else if status.code() == Some(EXIT_ABORTED) {
-            failed.push(run);
-            agg.tell(Command::Failed { run });
-        } else {
-            owner.cleanup_dead();
-            if attempt < plan.retries {
-                if !args.quiet {
-                    eprintln!(
-                        "run {run} (point {}, seed {}) ended with {status}; retrying ({}/{})",
-                        spec.point,
-                        spec.seed,
-                        attempt + 1,
-                        plan.retries
-                    );
-                }
-                queue.push_front((run, attempt + 1));
-                ended = false;
-            } else {
-                eprintln!(
-                    "run {run} ended with {status} after {} retries; reported failed",
-                    plan.retries
+        let mut ended: Vec<(Worker, ExitStatus, Option<String>)> = Vec::new();
+        let mut k = 0;
+        while k < running.len() {
+            let w = &mut running[k];
+            if let Some(status) = w.child.try_wait().context("waiting for a worker")? {
+                ended.push((running.swap_remove(k), status, None));
+                continue;
+            }
+            if watchdog && w.silent_s() > plan.stall_timeout_s {
+                let why = format!(
+                    "stalled: no progress for {:.0} s (stall_timeout_s = {}), {}",
+                    w.silent_s(),
+                    plan.stall_timeout_s,
+                    w.last_progress()
                 );
-                let _ = std::fs::write(
-                    failure_path(&dir, run),
-                    format!("run {run}: worker ended with {status} on every attempt\n"),
-                );
+                let status = w.kill().context("stopping a stalled worker")?;
+                ended.push((running.swap_remove(k), status, Some(why)));
+                continue;
+            }
+            k += 1;
+        }
+        for (w, status, stalled) in ended {
+            let (run, attempt) = (w.run, w.attempt);
+            let spec = &plan.runs[run as usize];
+            let has_record = matches!(RunRecord::load(&dir, spec), Ok(Some(_)));
+            let mut done = true;
+            if stalled.is_none() && status.success() && has_record {
+                agg.tell(Command::Finished { run });
+            } else if stalled.is_none() && status.code() == Some(EXIT_ABORTED) {
                 failed.push(run);
                 agg.tell(Command::Failed { run });
+            } else {
+                owner.cleanup_dead();
+                let why = stalled.unwrap_or_else(|| format!("worker ended with {status}"));
+                note_attempt(&dir, run, attempt, &why);
+                if attempt < plan.retries {
+                    if !args.quiet {
+                        eprintln!(
+                            "run {run} (point {}, seed {}): {why}; retrying ({}/{})",
+                            spec.point,
+                            spec.seed,
+                            attempt + 1,
+                            plan.retries
+                        );
+                    }
+                    queue.push_front((run, attempt + 1));
+                    done = false;
+                } else {
+                    eprintln!(
+                        "run {run}: {why}, after {} retries; reported failed",
+                        plan.retries
+                    );
+                    let _ = write_atomic(
+                        &failure_path(&dir, run),
+                        format!("run {run}: {why}, on every attempt\n").as_bytes(),
+                    );
+                    failed.push(run);
+                    agg.tell(Command::Failed { run });
+                }
             }
-        }
-        if ended {
-            let p = spec.point as usize;
-            adaptive.outstanding[p] = adaptive.outstanding[p].saturating_sub(1);
-            if adaptive.outstanding[p] == 0 {
-                for r in adaptive.settle_point(&dir, &plan, p, started) {
-                    queue.push_back((r, 0));
+            if done {
+                let p = spec.point as usize;
+                adaptive.outstanding[p] = adaptive.outstanding[p].saturating_sub(1);
+                if adaptive.outstanding[p] == 0 {
+                    for r in adaptive.settle_point(&dir, &plan, p, started) {
+                        queue.push_back((r, 0));
+                    }
                 }
             }
         }
     }
-    if interrupted {
+    let interrupted = stop.is_some();
+    if let Some(sig) = stop {
         eprintln!(
-            "interrupted: stopping the workers; `beltsim run --resume {}` finishes the study",
+            "{}: stopping the workers; `beltsim run --resume {}` finishes the study",
+            sig.name(),
             dir.display()
         );
-        for r in &running {
-            kill(r.pid);
-        }
-        for _ in &running {
-            let _ = exits.recv_timeout(Duration::from_secs(5));
+        for w in &mut running {
+            let _ = w.kill();
         }
         owner.cleanup_dead();
     }
@@ -235,6 +304,6 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
     Ok(Outcome {
         dir,
         results,
-        interrupted,
+        interrupted: stop,
     })
 }

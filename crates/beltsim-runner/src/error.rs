@@ -11,9 +11,9 @@ pub enum RunError {
     /// A run stopped by a guard, or a study that ended without all its runs.
     #[error("{0}")]
     Aborted(String),
-    /// The study was interrupted (Ctrl-C or SIGTERM); `--resume` finishes it.
-    #[error("study interrupted")]
-    Interrupted,
+    /// The study was interrupted by a signal (Ctrl-C or SIGTERM); `--resume` finishes it.
+    #[error("study interrupted by {}", .0.name())]
+    Interrupted(beltsim_telemetry::StopSignal),
     /// Anything else: I/O, a process that could not start, a corrupt file.
     #[error(transparent)]
     Internal(#[from] anyhow::Error),

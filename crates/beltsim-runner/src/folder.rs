@@ -29,10 +29,8 @@ pub(crate) fn unique_tag() -> u64 {
     let t = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64);
-    let mut z = t ^ (u64::from(std::process::id()) << 32) ^ 0x9E37_79B9_7F4A_7C15;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    let mut state = t ^ (u64::from(std::process::id()) << 32);
+    beltsim_physics::rng::splitmix64(&mut state)
 }
 
 /// Prepare the output folder and the plan (new study, or resume): `plan.json` is written once,
@@ -76,4 +74,60 @@ pub(crate) fn old_alive(pid: u32) -> bool {
     std::fs::read(format!("/proc/{pid}/cmdline"))
         .map(|c| String::from_utf8_lossy(&c).contains("beltsim"))
         .unwrap_or(false)
+}
+
+/// The advisory lock that makes an output folder one invocation's (one per share for a study
+/// run in shares): held for the invocation's life, released by the kernel when its process
+/// ends, however it ends, so the lock of a dead process is simply taken over.
+#[derive(Debug)]
+pub(crate) struct FolderLock {
+    _file: std::fs::File,
+}
+
+/// Path of the lock of an invocation of `dir` (with `share`: that share's).
+pub fn lock_path(dir: &std::path::Path, share: Option<beltsim_study::Share>) -> PathBuf {
+    match share {
+        None => dir.join("beltsim.lock"),
+        Some(s) => dir.join(format!("beltsim-task-{}.lock", s.index)),
+    }
+}
+
+/// Take the lock of `dir` for this process, or refuse with the holder's pid.
+pub(crate) fn lock_folder(
+    dir: &std::path::Path,
+    share: Option<beltsim_study::Share>,
+) -> RunResult<FolderLock> {
+    use std::io::{Read, Seek, Write};
+    let path = lock_path(dir, share);
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => {
+            file.set_len(0)
+                .and_then(|_| file.rewind())
+                .and_then(|_| writeln!(file, "{}", std::process::id()))
+                .and_then(|_| file.flush())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            Ok(FolderLock { _file: file })
+        }
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut holder = String::new();
+            let _ = file.read_to_string(&mut holder);
+            let holder = holder.trim();
+            Err(RunError::Input(format!(
+                "{} is in use by another beltsim invocation (pid {}, lock {}); wait for it to end, or give another --out",
+                dir.display(),
+                if holder.is_empty() { "unknown" } else { holder },
+                path.display()
+            )))
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(RunError::Internal(
+            anyhow::Error::new(e).context(format!("cannot lock {}", path.display())),
+        )),
+    }
 }

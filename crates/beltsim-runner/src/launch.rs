@@ -27,8 +27,8 @@ pub fn study(args: RunArgs) -> RunResult<()> {
             o.results.failed_runs
         );
     }
-    if o.interrupted {
-        return Err(RunError::Interrupted);
+    if let Some(signal) = o.interrupted {
+        return Err(RunError::Interrupted(signal));
     }
     Ok(())
 }

@@ -1,9 +1,9 @@
 //! The aggregator's live state: which attempt of each run is current, the sequence numbers
 //! seen (so that losses are counted), each run's progress, the runs running, done, failed and
 //! skipped, and the counters; every accepted message is logged to the recording at a bounded
-//! rate.
+//! rate, and every run's state (fraction done, failed, retries) when the aggregator asks.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -17,7 +17,7 @@ use beltsim_telemetry::{
     validate, Counters, Header, Rejection, KIND_BLOCK, KIND_FINAL, KIND_PROGRESS,
 };
 
-use crate::command::Command;
+use crate::command::{Command, Heartbeat};
 
 /// A run's progress and diagnostics go to the recording at most this often (every message is
 /// still validated and counted): the recording is for people, and a log call costs tens of
@@ -39,10 +39,13 @@ pub struct Live {
     /// Runs an adaptive study left out (not needed).
     skipped: HashSet<u32>,
     pub(crate) counters: Counters,
-    /// Last recording time per run, of progress (0) and of block diagnostics (1).
-    last_logged: Vec<[Option<Instant>; 2]>,
+    /// Last recording time of each run's block diagnostics.
+    last_logged: Vec<Option<Instant>>,
     /// The recording's statistics of the finished runs.
     log: StudyLog,
+    /// Runs heard from since [`Live::take_heartbeats`] was last called, with their latest
+    /// message.
+    heard: BTreeMap<u32, Heartbeat>,
 }
 
 impl Live {
@@ -61,8 +64,9 @@ impl Live {
             failed: HashSet::new(),
             skipped: HashSet::new(),
             counters: Counters::default(),
-            last_logged: vec![[None; 2]; n],
+            last_logged: vec![None; n],
             log: StudyLog::new(plan),
+            heard: BTreeMap::new(),
         }
     }
 
@@ -71,8 +75,8 @@ impl Live {
         &self.counters
     }
 
-    fn due(&mut self, run: u32, what: usize) -> bool {
-        let slot = &mut self.last_logged[run as usize][what];
+    fn due(&mut self, run: u32) -> bool {
+        let slot = &mut self.last_logged[run as usize];
         let now = Instant::now();
         if slot.is_some_and(|t| now - t < LOG_PERIOD) {
             return false;
@@ -111,21 +115,28 @@ impl Live {
         }
         *next = h.seq + 1;
         self.counters.accepted += 1;
+        // What the coordinator's watchdog hears of the run: its latest accepted message.
+        self.heard.insert(
+            run,
+            Heartbeat {
+                run,
+                attempt: h.attempt,
+                cycle: h.cycle,
+                sim_time_s: h.sim_time_s,
+            },
+        );
         match h.kind {
             KIND_PROGRESS => {
                 let f = h.cycle as f64 / h.cycles_total.max(1) as f64;
                 self.fraction[run as usize] = f;
-                if self.due(run, 0) {
-                    rec.progress(run, f, h.sim_time_s)?;
-                }
             }
             KIND_BLOCK => {
                 let f = h.cycle as f64 / h.cycles_total.max(1) as f64;
                 self.fraction[run as usize] = f.max(self.fraction[run as usize]);
                 // The first block of a run is always recorded; later ones at most every
                 // LOG_PERIOD.
-                if self.due(run, 1) || h.block_index == 0 {
-                    rec.block(run, h.sim_time_s, h.vx_m_s, h.kinetic, h.max_overlap)?;
+                if self.due(run) || h.block_index == 0 {
+                    rec.block(run, h.sim_time_s, h.kinetic, h.max_overlap)?;
                 }
             }
             KIND_FINAL => self.finish_run(run, rec, dir)?,
@@ -164,7 +175,10 @@ impl Live {
             }
             Command::Failed { run } => {
                 self.running.remove(&run);
-                self.failed.insert(run);
+                if (run as usize) < n && !self.done.contains(&run) && self.failed.insert(run) {
+                    let point = self.log.plan().runs[run as usize].point;
+                    self.log.run_ended(point, rec)?;
+                }
             }
             // The coordinator saw the worker exit cleanly: take its record even if the final
             // message was lost.
@@ -174,11 +188,34 @@ impl Live {
                 }
             }
             Command::Skip { run } => {
-                self.skipped.insert(run);
+                if (run as usize) < n && !self.done.contains(&run) && self.skipped.insert(run) {
+                    let point = self.log.plan().runs[run as usize].point;
+                    self.log.run_ended(point, rec)?;
+                }
             }
             Command::Done => {}
         }
         Ok(())
+    }
+
+    /// The runs heard from since the last call, in run order, each with its latest message.
+    pub(crate) fn take_heartbeats(&mut self) -> Vec<Heartbeat> {
+        std::mem::take(&mut self.heard).into_values().collect()
+    }
+
+    /// Every run's state to the recording: fraction done, failed, retries.
+    pub(crate) fn log_runs(&self, rec: &Recorder) -> Result<()> {
+        let failed: Vec<bool> = (0..self.attempt.len() as u32)
+            .map(|r| self.failed.contains(&r))
+            .collect();
+        rec.runs(&self.fraction, &failed, &self.attempt)
+    }
+
+    /// The study ended: the points not yet in the recording (some of their runs never ended)
+    /// and every run's final state.
+    pub(crate) fn finish_log(&mut self, rec: &Recorder) -> Result<()> {
+        self.log.finish(rec)?;
+        self.log_runs(rec)
     }
 
     /// Runs done and failed so far.

@@ -5,7 +5,10 @@ use std::path::Path;
 
 use beltsim_scene::{Scene, SceneError};
 
-use crate::plan::{describe, Plan, Point, RunSpec};
+use crate::plan::{
+    describe, Plan, Point, RunSpec, MIN_DEFAULT_STALL_TIMEOUT_S, STALL_INTERVALS,
+    STALL_PARTICLE_STEPS_PER_S,
+};
 use crate::schema::{Axis, StudyFile, Target};
 
 /// A study error, with the file and the key (like [`SceneError`]).
@@ -235,6 +238,15 @@ impl Plan {
             }
         };
         let per_point = target.as_ref().and_then(|t| t.max_seeds).unwrap_or(seeds);
+        if let Some(t) = sf.study.stall_timeout_s {
+            if !(t.is_finite() && (1.0..=1e6).contains(&t)) {
+                return Err(err(
+                    path,
+                    "study.stall_timeout_s",
+                    format!("must lie in 1..=1e6 s, got {t}"),
+                ));
+            }
+        }
         if sf.study.publish_every_cycles == 0 {
             return Err(err(
                 path,
@@ -297,18 +309,26 @@ impl Plan {
         }
         let mut bins = 0;
         let mut bin_width_d: Option<f64> = None;
+        let mut slowest_interval_s = 0.0f64;
         for p in &points {
             let scene = Scene::load(&scene_file, &p.overrides).map_err(|e| SceneError {
                 reason: format!("point {} ({}): {}", p.index, describe(p), e.reason),
                 ..e
             })?;
-            scene
+            let report = scene
                 .scene
                 .check_stability(&scene_file.display().to_string())
                 .map_err(|e| SceneError {
                     reason: format!("point {} ({}): {}", p.index, describe(p), e.reason),
                     ..e
                 })?;
+            // The slowest point sets the watchdog's default: a message every
+            // publish_every_cycles cycles (every cycle's worth of steps while settling).
+            let interval_s = (report.steps_per_cycle as f64)
+                * scene.scene.particles.count as f64
+                * sf.study.publish_every_cycles as f64
+                / STALL_PARTICLE_STEPS_PER_S;
+            slowest_interval_s = slowest_interval_s.max(interval_s);
             bins = bins.max(scene.scene.output.bin_count);
             let w = scene.scene.output.bin_width_d;
             match bin_width_d {
@@ -356,6 +376,10 @@ impl Plan {
             seeds,
             retries: sf.study.retries,
             publish_every_cycles: sf.study.publish_every_cycles,
+            stall_timeout_s: sf
+                .study
+                .stall_timeout_s
+                .unwrap_or((STALL_INTERVALS * slowest_interval_s).max(MIN_DEFAULT_STALL_TIMEOUT_S)),
             points,
             runs,
             bins,

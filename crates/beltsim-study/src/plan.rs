@@ -56,6 +56,11 @@ pub struct Plan {
     pub retries: u32,
     /// Publish period in cycles.
     pub publish_every_cycles: u64,
+    /// Watchdog: a run silent for this long (s) is killed and retried (the study's
+    /// `stall_timeout_s`, or its default resolved at expansion; 600 s for a plan written
+    /// before the watchdog).
+    #[serde(default = "default_stall_timeout")]
+    pub stall_timeout_s: f64,
     /// Grid points.
     pub points: Vec<Point>,
     /// Runs, point-major.
@@ -75,6 +80,19 @@ pub struct Plan {
 fn one() -> f64 {
     1.0
 }
+
+fn default_stall_timeout() -> f64 {
+    600.0
+}
+
+/// The smallest default of the watchdog's timeout (s).
+pub const MIN_DEFAULT_STALL_TIMEOUT_S: f64 = 60.0;
+
+/// Particle-steps per second the watchdog's default assumes (one thread, a slow machine).
+pub const STALL_PARTICLE_STEPS_PER_S: f64 = 4e7;
+
+/// How many expected message intervals of silence the default timeout allows.
+pub const STALL_INTERVALS: f64 = 50.0;
 
 impl Plan {
     /// Height of profile bin `k`'s centre above the belt, in `<d>`.
@@ -105,6 +123,7 @@ impl Plan {
             seeds: runs,
             retries: 0,
             publish_every_cycles: 1,
+            stall_timeout_s: MIN_DEFAULT_STALL_TIMEOUT_S,
             points: vec![Point {
                 index: 0,
                 coords: vec![],

@@ -43,6 +43,12 @@ pub struct StudyMeta {
     /// A worker publishes its latest block and progress every this many belt cycles (default 1).
     #[serde(default = "default_publish")]
     pub publish_every_cycles: u64,
+    /// A run whose telemetry shows no progress for this long (s) is killed and retried like a
+    /// crashed one (the watchdog). Valid: 1 to 1e6 s. Default: 50 times the run's expected
+    /// time between two progress messages at 4e7 particle-steps/s, and at least 60 s, so that
+    /// a loaded machine never trips it.
+    #[serde(default)]
+    pub stall_timeout_s: Option<f64>,
     /// Free text.
     #[serde(default)]
     pub description: String,

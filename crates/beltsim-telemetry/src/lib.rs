@@ -25,6 +25,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
 /// Version of the wire format; a message of another version is dropped and counted.
 pub const WIRE_VERSION: u32 = 1;
@@ -166,6 +167,34 @@ type DataFactory =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [f64], Header>;
 type WakeFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
+/// A signal that asks the process to stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopSignal {
+    /// SIGINT (Ctrl-C).
+    Interrupt,
+    /// SIGTERM (`kill`, a scheduler's time limit).
+    Terminate,
+}
+
+impl StopSignal {
+    /// The exit status of a process that a signal stopped, by the shell's convention
+    /// (128 + the signal number): 130 for SIGINT, 143 for SIGTERM.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            StopSignal::Interrupt => 130,
+            StopSignal::Terminate => 143,
+        }
+    }
+
+    /// The signal's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            StopSignal::Interrupt => "SIGINT",
+            StopSignal::Terminate => "SIGTERM",
+        }
+    }
+}
+
 /// The coordinator's handle: it creates the services and keeps them alive for the study.
 #[derive(Debug)]
 pub struct Owner {
@@ -210,9 +239,14 @@ impl Owner {
         })
     }
 
-    /// Sleep up to `d`; `false` when SIGINT or SIGTERM arrived (the study should stop).
-    pub fn wait(&self, d: Duration) -> bool {
-        self.node.wait(d).is_ok()
+    /// The termination signal received since the last call, if any (SIGINT or SIGTERM: the
+    /// study should stop). iceoryx2's signal handler, installed with the node, records it.
+    pub fn stop_requested(&self) -> Option<StopSignal> {
+        match SignalHandler::last_signal() {
+            Some(NonFatalFetchableSignal::Interrupt) => Some(StopSignal::Interrupt),
+            Some(NonFatalFetchableSignal::Terminate) => Some(StopSignal::Terminate),
+            _ => None,
+        }
     }
 
     /// Remove the resources of dead nodes of this study (a killed worker's); returns how many.

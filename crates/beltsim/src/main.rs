@@ -172,11 +172,13 @@ impl std::fmt::Display for Failure {
 }
 
 /// Exit codes: 0 success, 1 I/O or internal error, 2 invalid input (scene, study, refused time
-/// step), 3 a run aborted by a guard, an incomplete study, or an interrupted one.
+/// step, a folder in use), 3 a run aborted by a guard or an incomplete study, 130 a study
+/// stopped by Ctrl-C (SIGINT), 143 one stopped by SIGTERM.
 fn exit_code(e: &Failure) -> u8 {
     match e {
         Failure::Run(RunError::Input(_)) | Failure::Analysis(AnalysisError::Input(_)) => 2,
-        Failure::Run(RunError::Aborted(_) | RunError::Interrupted) => 3,
+        Failure::Run(RunError::Aborted(_)) => 3,
+        Failure::Run(RunError::Interrupted(signal)) => signal.exit_code(),
         Failure::Run(RunError::Internal(_)) | Failure::Analysis(AnalysisError::Internal(_)) => 1,
     }
 }

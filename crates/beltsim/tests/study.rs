@@ -15,7 +15,9 @@ use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSI
 
 mod common;
 
-use common::{beltsim, results_json, root, study};
+use common::{
+    beltsim, kill9, results_json, root, signal, spawn_study, study, wait_for, workers_of,
+};
 
 fn tmp(name: &str) -> PathBuf {
     common::tmp("study", name)
@@ -167,59 +169,6 @@ fn aggregates_equal_a_direct_computation() {
     }
 }
 
-/// Worker processes of the study in `dir` as (pid, run id).
-fn workers_of(dir: &Path) -> Vec<(u32, u32)> {
-    let mut out = Vec::new();
-    let want = dir.display().to_string();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).to_string())
-            .collect();
-        if args.iter().any(|a| a == "worker") && args.contains(&want) {
-            if let Some(i) = args.iter().position(|a| a == "--run") {
-                if let Some(r) = args.get(i + 1).and_then(|v| v.parse().ok()) {
-                    out.push((pid, r));
-                }
-            }
-        }
-    }
-    out
-}
-
-fn kill9(pid: u32) {
-    let s = Command::new("kill")
-        .args(["-9", &pid.to_string()])
-        .status()
-        .expect("kill");
-    assert!(s.success());
-}
-
-fn wait_for(what: &str, limit: Duration, mut f: impl FnMut() -> bool) {
-    let t = Instant::now();
-    while !f() {
-        assert!(t.elapsed() < limit, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn spawn_study(study: &Path, out: &Path, jobs: usize) -> Child {
-    beltsim()
-        .arg("run")
-        .arg(study)
-        .arg("--out")
-        .arg(out)
-        .args(["--jobs", &jobs.to_string(), "--quiet"])
-        .spawn()
-        .expect("spawn study")
-}
-
 #[test]
 fn killed_worker_is_retried_and_gives_the_undisturbed_result() {
     let dir = tmp("kill");
@@ -329,15 +278,15 @@ fn ctrl_c_stops_the_study_cleanly_and_resume_finishes_it() {
         workers_of(&out).len() == 2
     });
     std::thread::sleep(Duration::from_millis(300));
-    let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .expect("kill -INT");
-    assert!(st.success());
+    signal(child.id(), "INT");
     let t = Instant::now();
     let status = child.wait().expect("coordinator");
     assert!(t.elapsed() < Duration::from_secs(20), "slow shutdown");
-    assert_eq!(status.code(), Some(3), "interrupted study exits with 3");
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "a study stopped by Ctrl-C exits with 130"
+    );
     wait_for("workers to end", Duration::from_secs(10), || {
         workers_of(&out).is_empty()
     });

@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
 
 /// The repository root.
 pub fn root() -> PathBuf {
@@ -44,4 +45,64 @@ pub fn study(dir: &Path, name: &str, freqs: &[f64], seeds: u32, cycles: u64) -> 
 pub fn results_json(out: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(out.join("results.json")).expect("results.json");
     serde_json::from_str(&text).expect("json")
+}
+
+/// Worker processes of the study in `dir` as (pid, run id).
+pub fn workers_of(dir: &Path) -> Vec<(u32, u32)> {
+    let mut out = Vec::new();
+    let want = dir.display().to_string();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).to_string())
+            .collect();
+        if args.iter().any(|a| a == "worker") && args.contains(&want) {
+            if let Some(i) = args.iter().position(|a| a == "--run") {
+                if let Some(r) = args.get(i + 1).and_then(|v| v.parse().ok()) {
+                    out.push((pid, r));
+                }
+            }
+        }
+    }
+    out
+}
+
+pub fn kill9(pid: u32) {
+    signal(pid, "KILL");
+}
+
+/// Send signal `name` (e.g. "STOP", "TERM") to `pid`.
+pub fn signal(pid: u32, name: &str) {
+    let s = Command::new("kill")
+        .args([&format!("-{name}"), &pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(s.success(), "kill -{name} {pid}");
+}
+
+/// Wait until `f` holds, at most `limit`.
+pub fn wait_for(what: &str, limit: Duration, mut f: impl FnMut() -> bool) {
+    let t = Instant::now();
+    while !f() {
+        assert!(t.elapsed() < limit, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Start `beltsim run STUDY --out OUT --jobs JOBS --quiet`.
+pub fn spawn_study(study: &Path, out: &Path, jobs: usize) -> Child {
+    beltsim()
+        .arg("run")
+        .arg(study)
+        .arg("--out")
+        .arg(out)
+        .args(["--jobs", &jobs.to_string(), "--quiet"])
+        .spawn()
+        .expect("spawn study")
 }
