@@ -1,16 +1,123 @@
-//! The one way beltsim writes a file that others read while it runs: to a temporary name in the
-//! target's folder, then renamed over the target, so that a killed process leaves the whole
-//! file or the previous one, never half of it.
+//! The one way beltsim writes a file that others read, possibly while it runs and possibly on
+//! a shared file system: to a temporary file in the target's folder, flushed to the disk, then
+//! renamed over the target, and the folder flushed after the rename. A killed process, or a
+//! machine that loses power, leaves the whole new file or the whole previous one, never half of
+//! either.
 
+use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 
-/// Write `bytes` to `path` through a temporary file (`path` with the extension
-/// `partial-PID`) and a rename.
+/// Write `bytes` to `path` atomically (see [`write_atomic_with`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+    write_atomic_with(path, |w| {
+        w.write_all(bytes)?;
+        Ok(())
+    })
+}
+
+/// Write the file `path` by `fill` atomically: `fill` writes into a temporary file created in
+/// `path`'s folder (a unique name, removed if anything fails; the permissions of a new file,
+/// 0666 less the umask); the file is flushed and synced
+/// to the disk (`fsync`), renamed over `path`, and the folder is synced so that the rename
+/// itself is durable.
+pub fn write_atomic_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> Result<()>,
+) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".beltsim-").suffix(".tmp");
+    // The permissions a plain file write gives (0666 less the umask), not the 0600 of a
+    // temporary file: others read these files.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut tmp = builder
+        .tempfile_in(dir)
+        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+    {
+        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
+        fill(&mut w).with_context(|| format!("cannot write {}", path.display()))?;
+        w.flush()
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    tmp.as_file()
+        .sync_all()
+        .with_context(|| format!("cannot sync {} to the disk", tmp.path().display()))?;
+    tmp.persist(path)
+        .map_err(|e| e.error)
+        .with_context(|| format!("cannot rename a temporary file to {}", path.display()))?;
+    sync_dir(dir)
+}
+
+/// Sync a folder, so that a rename into it survives a power loss. On systems where a folder
+/// cannot be opened as a file (Windows), the rename is as durable as the system makes it.
+fn sync_dir(dir: &Path) -> Result<()> {
+    #[cfg(unix)]
+    {
+        std::fs::File::open(dir)
+            .and_then(|d| d.sync_all())
+            .with_context(|| format!("cannot sync the folder {}", dir.display()))?;
+    }
+    #[cfg(not(unix))]
+    let _ = dir;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("beltsim-atomic-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("dir");
+        d
+    }
+
+    /// The target holds the new bytes and no temporary file is left beside it.
+    #[test]
+    fn replaces_the_target_and_leaves_nothing_else() {
+        let d = scratch("replace");
+        let p = d.join("a.csv");
+        write_atomic(&p, b"old\n").expect("first");
+        write_atomic(&p, b"new,contents\n").expect("second");
+        assert_eq!(std::fs::read(&p).expect("read"), b"new,contents\n");
+        let names: Vec<_> = std::fs::read_dir(&d)
+            .expect("list")
+            .map(|e| e.expect("entry").file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("a.csv")]);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            // Others may read it: the permissions of a plain write, not those of a temporary file.
+            let plain = d.join("plain");
+            std::fs::write(&plain, b"x").expect("plain");
+            let mode = |p: &Path| std::fs::metadata(p).expect("meta").permissions().mode() & 0o777;
+            assert_eq!(mode(&p), mode(&plain));
+        }
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A writer that fails leaves the previous file whole and no temporary file.
+    #[test]
+    fn a_failed_write_keeps_the_previous_file() {
+        let d = scratch("fail");
+        let p = d.join("b.txt");
+        write_atomic(&p, b"kept").expect("first");
+        let e = write_atomic_with(&p, |w| {
+            w.write_all(b"half")?;
+            anyhow::bail!("disk full")
+        })
+        .expect_err("must fail");
+        assert!(format!("{e:#}").contains("b.txt"), "{e:#}");
+        assert_eq!(std::fs::read(&p).expect("read"), b"kept");
+        assert_eq!(std::fs::read_dir(&d).expect("list").count(), 1);
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

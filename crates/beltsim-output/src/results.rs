@@ -12,6 +12,7 @@ use beltsim_study::{Plan, RunSpec};
 use crate::atomic::write_atomic;
 use crate::point_stats::PointStats;
 use crate::record::RunRecord;
+use crate::tabular;
 
 /// One row of the results.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -83,6 +84,39 @@ pub struct Results {
     pub telemetry: Option<serde_json::Value>,
 }
 
+/// Run `run`'s record in `dir` ([`RunRecord::load`]), refused when its profile bins are not
+/// those of `plan`: the heights of every row, figure and recording are the plan's bin centres,
+/// and a record binned otherwise (its scene changed after the study was planned) would be
+/// reported at the wrong heights.
+pub fn load_record(plan: &Plan, dir: &Path, run: &RunSpec) -> Result<Option<RunRecord>> {
+    let Some(rec) = RunRecord::load(dir, run)? else {
+        return Ok(None);
+    };
+    let width_d = rec.bin_width_m / rec.mean_diameter_m;
+    let bins = rec.output.blocks.first().map_or(0, |b| b.count.len());
+    let path = crate::record::record_path(dir, run.id);
+    anyhow::ensure!(
+        (width_d - plan.bin_width_d).abs() <= 1e-9 * plan.bin_width_d.abs(),
+        "{}: run {} has profile bins of {width_d} <d>, its plan ({}) bins of {} <d> \
+         (output.bin_width_d); the scene changed after the study was planned: run the study \
+         again in a new output folder",
+        path.display(),
+        run.id,
+        dir.join(beltsim_study::PLAN_FILE).display(),
+        plan.bin_width_d
+    );
+    anyhow::ensure!(
+        bins <= plan.bins,
+        "{}: run {} has {bins} profile bins, its plan ({}) at most {} (output.bin_count); the \
+         scene changed after the study was planned: run the study again in a new output folder",
+        path.display(),
+        run.id,
+        dir.join(beltsim_study::PLAN_FILE).display(),
+        plan.bins
+    );
+    Ok(Some(rec))
+}
+
 /// Per-point statistics from the records in `dir`, the runs found, and the missing run ids.
 pub fn collect(plan: &Plan, dir: &Path) -> Result<(Vec<PointStats>, Vec<RunRow>, Vec<u32>)> {
     collect_runs(plan, dir, |_| true)
@@ -99,7 +133,7 @@ pub fn collect_runs(
     let mut runs = Vec::new();
     let mut missing = Vec::new();
     for r in plan.runs.iter().filter(|r| keep(r)) {
-        match RunRecord::load(dir, r)? {
+        match load_record(plan, dir, r)? {
             Some(rec) => {
                 stats[r.point as usize].add(&rec);
                 runs.push(RunRow {
@@ -160,14 +194,6 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
     out
 }
 
-fn num(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.9e}")
-    } else {
-        String::new()
-    }
-}
-
 /// JSON writes NaN (an undefined standard error, e.g. of one seed) as null: read it back as NaN.
 fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
@@ -181,32 +207,59 @@ pub fn read(dir: &Path) -> Result<Results> {
     serde_json::from_str(&text).with_context(|| format!("{}: not a results file", p.display()))
 }
 
+/// One record of `results.csv`: the row's cells in the order of the header.
+#[derive(Serialize)]
+struct CsvRow<'a>(
+    u32,
+    &'a [String],
+    &'a str,
+    #[serde(serialize_with = "tabular::shortest_opt")] Option<f64>,
+    #[serde(serialize_with = "tabular::sci9")] f64,
+    #[serde(serialize_with = "tabular::sci9")] f64,
+    #[serde(serialize_with = "tabular::sci9_opt")] Option<f64>,
+    u64,
+    Option<u64>,
+);
+
+/// `results.csv` of `results`: a column per axis of `plan` after `point`; numbers as
+/// [`crate::tabular`] writes them (an undefined one is an empty cell).
+pub fn csv_bytes(plan: &Plan, results: &Results) -> Result<Vec<u8>> {
+    let mut header = vec!["point".to_string()];
+    header.extend(plan.axes.iter().cloned());
+    header.extend(
+        [
+            "observable",
+            "z_d",
+            "mean",
+            "sem",
+            "sem_within",
+            "n",
+            "samples",
+        ]
+        .map(String::from),
+    );
+    tabular::to_csv_with_header(
+        &header,
+        results.rows.iter().map(|r| {
+            CsvRow(
+                r.point,
+                &r.params,
+                &r.observable,
+                r.z_d,
+                r.mean,
+                r.sem,
+                r.sem_within,
+                r.n,
+                r.samples,
+            )
+        }),
+    )
+}
+
 /// Write `results.json` and `results.csv` into `dir` (atomically).
 pub fn write(dir: &Path, plan: &Plan, results: &Results) -> Result<()> {
     let json = serde_json::to_vec_pretty(results).context("serialise results")?;
     write_atomic(&dir.join("results.json"), &json)?;
-    let mut csv = String::from("point,");
-    for a in &plan.axes {
-        csv += a;
-        csv.push(',');
-    }
-    csv += "observable,z_d,mean,sem,sem_within,n,samples\n";
-    for r in &results.rows {
-        csv += &format!("{},", r.point);
-        for p in &r.params {
-            csv += &p.replace(',', ";");
-            csv.push(',');
-        }
-        csv += &format!(
-            "{},{},{},{},{},{},{}\n",
-            r.observable,
-            r.z_d.map_or(String::new(), |z| z.to_string()),
-            num(r.mean),
-            num(r.sem),
-            r.sem_within.map_or(String::new(), num),
-            r.n,
-            r.samples.map_or(String::new(), |s| s.to_string())
-        );
-    }
-    write_atomic(&dir.join("results.csv"), csv.as_bytes())
+    let csv = csv_bytes(plan, results).context("results.csv")?;
+    write_atomic(&dir.join("results.csv"), &csv)
 }

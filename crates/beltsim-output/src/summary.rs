@@ -1,12 +1,15 @@
 //! From a kernel [`RunOutput`] to the numbers a user reads: V_x with its errors, profiles with
-//! error bars, diagnostics; and the CSV files of `run-one`. Densities and bin heights come from
+//! error bars, diagnostics; and the CSV files of `run-one` (written as [`crate::tabular`] writes
+//! every CSV). Densities and bin heights come from
 //! [`crate::run_metrics`], as a study's records compute them.
 
+use anyhow::Result;
 use beltsim_physics::{Model, Protocol, RunOutput};
 use beltsim_stats::{blocking, Blocking, Running};
 use serde::Serialize;
 
 use crate::run_metrics::{self, ProfileScale};
+use crate::tabular;
 
 /// V_x and its uncertainty.
 #[derive(Clone, Debug, Serialize)]
@@ -175,101 +178,179 @@ pub fn summarize(model: &Model, protocol: &Protocol, out: &RunOutput) -> Summary
     }
 }
 
-fn opt(v: Option<f64>) -> String {
-    v.map_or_else(String::new, |x| format!("{x:.9e}"))
+#[derive(Default, Serialize)]
+struct ProfileRow {
+    #[serde(serialize_with = "tabular::shortest")]
+    z_d: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    rho_per_d2: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    rho_sem_per_d2: f64,
+    #[serde(serialize_with = "tabular::sci9_opt")]
+    ux_m_s: Option<f64>,
+    #[serde(serialize_with = "tabular::sci9_opt")]
+    ux_sem_m_s: Option<f64>,
 }
 
-/// CSV of the profiles.
-pub fn profiles_csv(p: &Profiles) -> String {
-    let mut s = String::from("z_d,rho_per_d2,rho_sem_per_d2,ux_m_s,ux_sem_m_s\n");
-    for k in 0..p.z_d.len() {
-        s += &format!(
-            "{},{:.9e},{:.9e},{},{}\n",
-            p.z_d[k],
-            p.rho_per_d2[k],
-            p.rho_sem_per_d2[k],
-            opt(p.ux_m_s[k]),
-            opt(p.ux_sem_m_s[k])
-        );
-    }
-    s
+/// CSV of the profiles (`profiles.csv`): a row per bin, its centre `z_d` in `<d>`.
+pub fn profiles_csv(p: &Profiles) -> Result<Vec<u8>> {
+    let rows: Vec<ProfileRow> = (0..p.z_d.len())
+        .map(|k| ProfileRow {
+            z_d: p.z_d[k],
+            rho_per_d2: p.rho_per_d2[k],
+            rho_sem_per_d2: p.rho_sem_per_d2[k],
+            ux_m_s: p.ux_m_s[k],
+            ux_sem_m_s: p.ux_sem_m_s[k],
+        })
+        .collect();
+    tabular::to_csv(&rows)
 }
 
-/// CSV of the per-sample series.
-pub fn series_csv(out: &RunOutput) -> String {
+#[derive(Default, Serialize)]
+struct SeriesRow {
+    #[serde(serialize_with = "tabular::sci9")]
+    time_s: f64,
+    averaged: u8,
+    #[serde(serialize_with = "tabular::sci9")]
+    vx_m_s: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    kinetic: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    momentum_x: f64,
+    #[serde(serialize_with = "tabular::sci3")]
+    energy_residual: f64,
+}
+
+/// CSV of the per-sample series (`series.csv`).
+pub fn series_csv(out: &RunOutput) -> Result<Vec<u8>> {
     let s = &out.series;
-    let mut t = String::from("time_s,averaged,vx_m_s,kinetic,momentum_x,energy_residual\n");
-    for k in 0..s.time_s.len() {
-        t += &format!(
-            "{:.9e},{},{:.9e},{:.9e},{:.9e},{:.3e}\n",
-            s.time_s[k],
-            u8::from(k >= s.first_averaged),
-            s.vx_m_s[k],
-            s.kinetic[k],
-            s.momentum_x[k],
-            s.energy_residual[k]
-        );
-    }
-    t
+    let rows: Vec<SeriesRow> = (0..s.time_s.len())
+        .map(|k| SeriesRow {
+            time_s: s.time_s[k],
+            averaged: u8::from(k >= s.first_averaged),
+            vx_m_s: s.vx_m_s[k],
+            kinetic: s.kinetic[k],
+            momentum_x: s.momentum_x[k],
+            energy_residual: s.energy_residual[k],
+        })
+        .collect();
+    tabular::to_csv(&rows)
 }
 
-/// CSV of the blocks.
-pub fn blocks_csv(out: &RunOutput) -> String {
-    let mut t = String::from(
-        "block,first_cycle,cycles,samples,vx_mean_m_s,kinetic_mean,max_overlap,belt_work,dissipated\n",
-    );
-    for (k, b) in out.blocks.iter().enumerate() {
-        t += &format!(
-            "{k},{},{},{},{:.9e},{:.9e},{:.6},{:.9e},{:.9e}\n",
-            b.first_cycle,
-            b.cycles,
-            b.samples,
-            b.vx_mean_m_s(),
-            b.kinetic_sum / b.samples.max(1) as f64,
-            b.max_overlap,
-            b.belt_work,
-            b.dissipated
-        );
-    }
-    t
+#[derive(Default, Serialize)]
+struct BlockRow {
+    block: usize,
+    first_cycle: u64,
+    cycles: u64,
+    samples: u64,
+    #[serde(serialize_with = "tabular::sci9")]
+    vx_mean_m_s: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    kinetic_mean: f64,
+    #[serde(serialize_with = "tabular::fixed6")]
+    max_overlap: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    belt_work: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    dissipated: f64,
 }
 
-/// CSV of the trajectory frames.
-pub fn trajectory_csv(out: &RunOutput) -> Option<String> {
+/// CSV of the blocks (`blocks.csv`).
+pub fn blocks_csv(out: &RunOutput) -> Result<Vec<u8>> {
+    let rows: Vec<BlockRow> = out
+        .blocks
+        .iter()
+        .enumerate()
+        .map(|(k, b)| BlockRow {
+            block: k,
+            first_cycle: b.first_cycle,
+            cycles: b.cycles,
+            samples: b.samples,
+            vx_mean_m_s: b.vx_mean_m_s(),
+            kinetic_mean: b.kinetic_sum / b.samples.max(1) as f64,
+            max_overlap: b.max_overlap,
+            belt_work: b.belt_work,
+            dissipated: b.dissipated,
+        })
+        .collect();
+    tabular::to_csv(&rows)
+}
+
+#[derive(Default, Serialize)]
+struct TrajectoryRow {
+    frame: usize,
+    #[serde(serialize_with = "tabular::sci9")]
+    time_s: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    belt_z_m: f64,
+    disc: usize,
+    #[serde(serialize_with = "tabular::sci9")]
+    x_unwrapped_m: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    z_m: f64,
+}
+
+/// CSV of the trajectory frames (`trajectory.csv`), if the run recorded them.
+pub fn trajectory_csv(out: &RunOutput) -> Option<Result<Vec<u8>>> {
     let tr = out.trajectory.as_ref()?;
-    let mut t = String::from("frame,time_s,belt_z_m,disc,x_unwrapped_m,z_m\n");
+    let mut rows = Vec::new();
     for f in 0..tr.time_s.len() {
         for d in 0..tr.x_m[f].len() {
-            t += &format!(
-                "{f},{:.9e},{:.9e},{d},{:.9e},{:.9e}\n",
-                tr.time_s[f], tr.belt_z_m[f], tr.x_m[f][d], tr.z_m[f][d]
-            );
+            rows.push(TrajectoryRow {
+                frame: f,
+                time_s: tr.time_s[f],
+                belt_z_m: tr.belt_z_m[f],
+                disc: d,
+                x_unwrapped_m: tr.x_m[f][d],
+                z_m: tr.z_m[f][d],
+            });
         }
     }
-    Some(t)
+    Some(tabular::to_csv(&rows))
 }
 
-/// CSV of the snapshots.
-pub fn snapshots_csv(out: &RunOutput) -> Option<String> {
+#[derive(Default, Serialize)]
+struct SnapshotRow {
+    snapshot: usize,
+    cycle: u64,
+    #[serde(serialize_with = "tabular::sci9")]
+    time_s: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    belt_z_m: f64,
+    disc: usize,
+    #[serde(serialize_with = "tabular::sci9")]
+    x_m: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    z_m: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    vx_m_s: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    vz_m_s: f64,
+    #[serde(serialize_with = "tabular::sci9")]
+    diameter_m: f64,
+}
+
+/// CSV of the snapshots (`snapshots.csv`), if the run took any.
+pub fn snapshots_csv(out: &RunOutput) -> Option<Result<Vec<u8>>> {
     if out.snapshots.is_empty() {
         return None;
     }
-    let mut t =
-        String::from("snapshot,cycle,time_s,belt_z_m,disc,x_m,z_m,vx_m_s,vz_m_s,diameter_m\n");
+    let mut rows = Vec::new();
     for (k, s) in out.snapshots.iter().enumerate() {
         for d in 0..s.x_m.len() {
-            t += &format!(
-                "{k},{},{:.9e},{:.9e},{d},{:.9e},{:.9e},{:.9e},{:.9e},{:.9e}\n",
-                s.cycle,
-                s.time_s,
-                s.belt_z_m,
-                s.x_m[d],
-                s.z_m[d],
-                s.vx_m_s[d],
-                s.vz_m_s[d],
-                s.diameter_m[d]
-            );
+            rows.push(SnapshotRow {
+                snapshot: k,
+                cycle: s.cycle,
+                time_s: s.time_s,
+                belt_z_m: s.belt_z_m,
+                disc: d,
+                x_m: s.x_m[d],
+                z_m: s.z_m[d],
+                vx_m_s: s.vx_m_s[d],
+                vz_m_s: s.vz_m_s[d],
+                diameter_m: s.diameter_m[d],
+            });
         }
     }
-    Some(t)
+    Some(tabular::to_csv(&rows))
 }

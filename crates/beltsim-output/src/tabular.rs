@@ -1,35 +1,158 @@
-//! CSV of rows of any serializable struct: one column per field, a header from the first row;
-//! text quoted, an undefined number (JSON null) written as `NaN`.
+//! Every CSV file beltsim writes: serde rows written by the `csv` crate (a text with a comma, a
+//! quote or a line break is quoted, never altered), through the one atomic writer.
+//!
+//! One policy for numbers, in every file: a number without a finite value (an undefined standard
+//! error of one seed, a bin no disc visited) is an empty cell. The `serialize_with` helpers of
+//! this module apply it and fix the notation of a column: [`sci9`] (`1.234567890e-3`, 10
+//! significant digits), [`sci3`], [`fixed6`],
+//! [`shortest`] (the shortest text that reads back as the same f64) and [`finite`] (the number
+//! as serde gives it, NaN as no value, so a JSON file of the same row holds `null`).
 
 use std::path::Path;
 
-use anyhow::{anyhow, Result};
-use serde::Serialize;
+use anyhow::{Context, Result};
+use serde::{Serialize, Serializer};
 
 use crate::atomic::write_atomic;
 
-/// Write `rows` to `path` as CSV (atomically).
-pub fn write_rows_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
-    let mut out = String::new();
-    for (i, r) in rows.iter().enumerate() {
-        let v = serde_json::to_value(r)?;
-        let obj = v
-            .as_object()
-            .ok_or_else(|| anyhow!("csv rows must be objects"))?;
-        if i == 0 {
-            out.push_str(&obj.keys().cloned().collect::<Vec<_>>().join(","));
-            out.push('\n');
-        }
-        let cells: Vec<String> = obj
-            .values()
-            .map(|c| match c {
-                serde_json::Value::String(s) => format!("\"{}\"", s.replace('"', "'")),
-                serde_json::Value::Null => "NaN".into(),
-                other => other.to_string(),
-            })
-            .collect();
-        out.push_str(&cells.join(","));
-        out.push('\n');
+/// `v` in scientific notation with 9 decimals (`{:.9e}`), empty when not finite.
+pub fn sci9<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    fmt_or_none(*v, s, |v| format!("{v:.9e}"))
+}
+
+/// [`sci9`] of an optional number (`None` is an empty cell).
+pub fn sci9_opt<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    sci9(&v.unwrap_or(f64::NAN), s)
+}
+
+/// `v` in scientific notation with 3 decimals (`{:.3e}`), empty when not finite.
+pub fn sci3<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    fmt_or_none(*v, s, |v| format!("{v:.3e}"))
+}
+
+/// `v` with 6 decimals (`{:.6}`), empty when not finite.
+pub fn fixed6<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    fmt_or_none(*v, s, |v| format!("{v:.6}"))
+}
+
+/// The shortest decimal text that reads back as `v` (`0.25`, `1`), empty when not finite.
+pub fn shortest<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    fmt_or_none(*v, s, |v| v.to_string())
+}
+
+/// [`shortest`] of an optional number (`None` is an empty cell).
+pub fn shortest_opt<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    shortest(&v.unwrap_or(f64::NAN), s)
+}
+
+/// `v` as a number, or no value when not finite: an empty CSV cell, a JSON `null`.
+pub fn finite<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_finite() {
+        s.serialize_f64(*v)
+    } else {
+        s.serialize_none()
     }
-    write_atomic(path, out.as_bytes())
+}
+
+fn fmt_or_none<S: Serializer>(v: f64, s: S, f: impl Fn(f64) -> String) -> Result<S::Ok, S::Error> {
+    if v.is_finite() {
+        s.serialize_str(&f(v))
+    } else {
+        s.serialize_none()
+    }
+}
+
+/// CSV text of `rows` (structs: one column per field, named by the field). The header is
+/// written even with no rows (from `R::default()`).
+pub fn to_csv<R: Serialize + Default>(rows: &[R]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    if rows.is_empty() {
+        w.serialize(R::default()).context("csv header")?;
+        let bytes = w.into_inner().context("csv")?;
+        let end = bytes.iter().position(|&b| b == b'\n').map_or(0, |k| k + 1);
+        return Ok(bytes[..end].to_vec());
+    }
+    for r in rows {
+        w.serialize(r).context("csv row")?;
+    }
+    w.into_inner().context("csv")
+}
+
+/// CSV text with the header `header` and one record per row of `rows`; a row is any serde value
+/// that flattens to as many cells (a tuple, a struct; sequences in it give a cell per element).
+pub fn to_csv_with_header<R: Serialize>(
+    header: &[String],
+    rows: impl IntoIterator<Item = R>,
+) -> Result<Vec<u8>> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.write_record(header).context("csv header")?;
+    for r in rows {
+        w.serialize(r).context("csv row")?;
+    }
+    w.into_inner().context("csv")
+}
+
+/// Write `rows` to `path` as CSV ([`to_csv`]), atomically.
+pub fn write_rows_csv<R: Serialize + Default>(path: &Path, rows: &[R]) -> Result<()> {
+    let bytes = to_csv(rows).with_context(|| format!("cannot write {}", path.display()))?;
+    write_atomic(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Default, Serialize)]
+    struct R {
+        name: String,
+        #[serde(serialize_with = "sci9")]
+        x: f64,
+        #[serde(serialize_with = "finite")]
+        y: f64,
+        n: Option<u64>,
+    }
+
+    /// Text is quoted, not altered; every undefined number is an empty cell; the notation of a
+    /// column is the one its helper names.
+    #[test]
+    fn quotes_text_and_writes_undefined_numbers_as_empty_cells() {
+        let rows = [
+            R {
+                name: "a, \"b\"".into(),
+                x: 1.0 / 3.0,
+                y: 0.25,
+                n: Some(2),
+            },
+            R {
+                name: "c".into(),
+                x: f64::NAN,
+                y: f64::INFINITY,
+                n: None,
+            },
+        ];
+        let text = String::from_utf8(to_csv(&rows).expect("csv")).expect("utf8");
+        assert_eq!(
+            text,
+            "name,x,y,n\n\"a, \"\"b\"\"\",3.333333333e-1,0.25,2\nc,,,\n"
+        );
+        let empty = String::from_utf8(to_csv::<R>(&[]).expect("csv")).expect("utf8");
+        assert_eq!(empty, "name,x,y,n\n");
+    }
+
+    /// A header of its own and rows with a sequence inside: a cell per element.
+    #[test]
+    fn rows_with_a_sequence_flatten_under_a_given_header() {
+        #[derive(Serialize)]
+        struct Z(#[serde(serialize_with = "shortest_opt")] Option<f64>);
+        let header: Vec<String> = ["p", "a", "b", "z"].map(String::from).to_vec();
+        let rows = [
+            (0u32, vec!["1,5".to_string(), "x".into()], Z(Some(0.25))),
+            (1u32, vec!["2".to_string(), "y".into()], Z(None)),
+        ];
+        let text =
+            String::from_utf8(to_csv_with_header(&header, rows).expect("csv")).expect("utf8");
+        assert_eq!(text, "p,a,b,z\n0,\"1,5\",x,0.25\n1,2,y,\n");
+    }
 }

@@ -126,21 +126,15 @@ pub fn run(
     let json = serde_json::to_vec_pretty(&result).context("cannot serialise the result")?;
     write_atomic(
         &out_dir.join("profiles.csv"),
-        summary::profiles_csv(&s.profiles).as_bytes(),
+        &summary::profiles_csv(&s.profiles)?,
     )?;
-    write_atomic(
-        &out_dir.join("series.csv"),
-        summary::series_csv(&output).as_bytes(),
-    )?;
-    write_atomic(
-        &out_dir.join("blocks.csv"),
-        summary::blocks_csv(&output).as_bytes(),
-    )?;
+    write_atomic(&out_dir.join("series.csv"), &summary::series_csv(&output)?)?;
+    write_atomic(&out_dir.join("blocks.csv"), &summary::blocks_csv(&output)?)?;
     if let Some(t) = summary::trajectory_csv(&output) {
-        write_atomic(&out_dir.join("trajectory.csv"), t.as_bytes())?;
+        write_atomic(&out_dir.join("trajectory.csv"), &t?)?;
     }
     if let Some(t) = summary::snapshots_csv(&output) {
-        write_atomic(&out_dir.join("snapshots.csv"), t.as_bytes())?;
+        write_atomic(&out_dir.join("snapshots.csv"), &t?)?;
     }
     // result.json last: its presence means the run is complete.
     write_atomic(&out_dir.join("result.json"), &json)?;

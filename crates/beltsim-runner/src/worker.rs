@@ -12,6 +12,7 @@ use beltsim_physics::{Event, Phase, Simulation};
 use beltsim_scene::Scene;
 use beltsim_telemetry::{Header, Sender, KIND_BLOCK, KIND_FAILED, KIND_FINAL, KIND_PROGRESS};
 
+use beltsim_output::atomic::write_atomic;
 use beltsim_output::record::{failure_path, RunRecord, RECORD_VERSION};
 use beltsim_study::load_plan;
 
@@ -153,7 +154,7 @@ pub fn run(args: &WorkerArgs) -> Result<i32> {
             if let Some(d) = p.parent() {
                 let _ = std::fs::create_dir_all(d);
             }
-            std::fs::write(&p, &msg).with_context(|| format!("cannot write {}", p.display()))?;
+            write_atomic(&p, msg.as_bytes())?;
             if let Some(s) = sender.as_mut() {
                 let _ = s.send(
                     Header {

@@ -20,23 +20,30 @@ use super::setup::{Args, Setup};
 use super::statistical::{first_blocks, profile, run_seed};
 
 /// One row of a work-precision table.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub(super) struct WpRow {
     pub case: String,
     pub scheme: String,
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub dt_s: f64,
     /// Steps per contact duration (collision) or per belt cycle (belt).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub steps_per_unit: f64,
     /// What happened: "ok", "refused" (stability check) or "aborted" (runtime guard).
     pub outcome: String,
     /// The error measure of the case (see `measure`).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub error: f64,
-    /// A second error measure (see `measure2`), NaN where none.
+    /// A second error measure (see `measure2`); none (an empty CSV cell) where there is none.
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub error2: f64,
-    /// Statistical noise of `error` where it has one (belt ensembles), else NaN.
+    /// Statistical noise of `error` where it has one (belt ensembles), else none (an empty CSV
+    /// cell).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub noise: f64,
     pub measure: String,
     pub measure2: String,
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub wall_s: f64,
 }
 

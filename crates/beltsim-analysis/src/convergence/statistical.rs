@@ -51,27 +51,35 @@ pub(super) fn profile(scale: &ProfileScale, w: &Block) -> (Vec<f64>, Vec<Option<
 }
 
 /// One row of the statistical table.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub(super) struct StatRow {
     /// Averaging window (cycles).
     pub window_cycles: u64,
     /// Simulated averaging time per run (s).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub sim_time_s: f64,
     /// Seeds.
     pub seeds: usize,
     /// Wall time of the window, per run (s, one core).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub wall_per_run_s: f64,
     /// Core-seconds of the window for all seeds.
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub core_s: f64,
     /// Ensemble mean V_x (m/s).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub vx_m_s: f64,
     /// Standard error of the mean across seeds (m/s).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub sem_across_m_s: f64,
     /// Standard error of the ensemble mean implied by the runs' blocking errors (m/s).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub sem_within_m_s: f64,
     /// Median over the filled bins of the relative standard error of rho(z).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub rho_rel_sem: f64,
     /// Median over the filled bins of the standard error of u_x(z) (m/s).
+    #[serde(serialize_with = "beltsim_output::tabular::finite")]
     pub ux_sem_m_s: f64,
 }
 
