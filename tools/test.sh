@@ -23,6 +23,13 @@ echo "ok: $(echo "$tree" | wc -l) crates in its tree, none of them forbidden"
 echo "== one job per module: no import circle, no source file over 700 lines"
 python3 tools/module_graph.py
 
+echo "== headless Chromium for the report's browser test (crates/beltsim/tests/report.rs)"
+if ! command -v chromium >/dev/null; then
+    (apt-get update && apt-get install -y chromium) >/tmp/beltsim-chromium-install.log 2>&1 ||
+        { cat /tmp/beltsim-chromium-install.log >&2; exit 1; }
+fi
+chromium --version
+
 echo "== cargo test --workspace"
 cargo test --workspace --locked
 

@@ -5,7 +5,7 @@
 //! ([`summary`]), the run records a study's workers persist ([`record`]), the mergeable
 //! ensemble statistics of a point ([`point_stats`]), a study's results files ([`results`]),
 //! the partial aggregates of a study run in shares and their merge ([`partial`], [`merge`]),
-//! figures ([`plot`], [`figures`]), the Rerun recording ([`recorder`], [`study_log`]) and its viewer layout ([`blueprint`]), the
+//! figures ([`plot`], [`figures`]), the study's self-contained HTML report ([`report`]), the Rerun recording ([`recorder`], [`study_log`]) and its viewer layout ([`blueprint`]), the
 //! terminal progress ([`progress`]) and end-of-study tables ([`table`]), CSV of serde rows
 //! ([`tabular`]), and the one atomic file writer ([`atomic`]). The only crate of the workspace that depends on rerun.
 
@@ -22,6 +22,7 @@ pub mod point_stats;
 pub mod progress;
 pub mod record;
 pub mod recorder;
+pub mod report;
 pub mod results;
 pub mod run_metrics;
 pub mod study_log;

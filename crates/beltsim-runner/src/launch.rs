@@ -2,9 +2,11 @@
 //! and the merge of a study run in shares. Each prints its summary and returns a typed error.
 
 use std::path::Path;
+use std::time::SystemTime;
 
 use anyhow::Context;
 use beltsim_output::merge::merge_partials;
+use beltsim_output::report::{self, invocation, NotAStudy};
 use beltsim_output::results;
 use beltsim_output::table::{print_missing, print_table};
 
@@ -16,9 +18,14 @@ use crate::slurm::{self, SlurmArgs};
 /// `beltsim run STUDY`: the study through the coordinator, and a summary table at the end.
 pub fn study(args: RunArgs) -> RunResult<()> {
     let quiet = args.quiet;
+    let started = SystemTime::now();
     let o = coordinator::run(&args)?;
     if !quiet {
         print_table(&o.results, &o.dir);
+    }
+    // A share writes no results: the report waits for `beltsim aggregate`.
+    if args.share.is_none() {
+        finish(&o.dir, started, quiet);
     }
     if !o.results.failed_runs.is_empty() {
         eprintln!(
@@ -36,7 +43,9 @@ pub fn study(args: RunArgs) -> RunResult<()> {
 /// `beltsim aggregate DIR`: the partial aggregates of a study's array tasks merged into its
 /// results; missing runs reported by task, with the command that finishes them.
 pub fn merge(dir: &Path, quiet: bool) -> RunResult<()> {
+    let started = SystemTime::now();
     let a = merge_partials(dir)?;
+    finish(dir, started, quiet);
     if !quiet {
         print_table(&a.results, dir);
         eprintln!(
@@ -55,6 +64,31 @@ pub fn merge(dir: &Path, quiet: bool) -> RunResult<()> {
         r.missing_runs.len(),
         r.missing_runs.len() + r.runs.len() + r.failed_runs.len()
     )))
+}
+
+/// The end of a study's invocation: record it in `invocations.json` and write the report. The
+/// results are written by then, so a failure here is reported and does not fail the study.
+fn finish(dir: &Path, started: SystemTime, quiet: bool) {
+    if let Err(e) = invocation::record(dir, started) {
+        eprintln!("warning: the invocation is not recorded: {e:#}");
+    }
+    match report::write(dir) {
+        Ok(p) if !quiet => eprintln!("report: {}", p.display()),
+        Ok(_) => {}
+        Err(e) => eprintln!("warning: no report: {e:#}"),
+    }
+}
+
+/// `beltsim report DIR`: write `DIR/report.html` from what the study's folder holds.
+pub fn report(dir: &Path) -> RunResult<()> {
+    match report::write(dir) {
+        Ok(p) => {
+            println!("{}", p.display());
+            Ok(())
+        }
+        Err(e) if e.is::<NotAStudy>() => Err(RunError::Input(format!("{e:#}"))),
+        Err(e) => Err(RunError::Internal(e)),
+    }
 }
 
 /// `beltsim run STUDY --launcher slurm`: submit the study as a Slurm job array and a dependent

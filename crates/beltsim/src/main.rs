@@ -99,6 +99,12 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Write DIR/report.html, one self-contained page of the study's provenance, results,
+    /// figures and runs (also written at the end of every study and aggregate).
+    Report {
+        /// The study's output folder.
+        dir: PathBuf,
+    },
     /// One run of a study (started by the coordinator).
     #[command(hide = true)]
     Worker(beltsim_runner::worker::WorkerArgs),
@@ -246,6 +252,7 @@ fn main() -> ExitCode {
             })
         }
         Command::Aggregate { dir, quiet } => run_result(beltsim_runner::launch::merge(&dir, quiet)),
+        Command::Report { dir } => run_result(beltsim_runner::launch::report(&dir)),
         Command::Worker(args) => match beltsim_runner::worker::run(&args) {
             Ok(0) => Ok(()),
             Ok(c) => return ExitCode::from(u8::try_from(c).unwrap_or(1)),

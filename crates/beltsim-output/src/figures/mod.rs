@@ -1,0 +1,239 @@
+//! A study's figures, laid out like the paper's: V_x against the first swept axis with a curve
+//! per value of the second (Figs. 1 and 6), the profiles rho(z) and u_x(z) against the height
+//! above the belt per panel (Figs. 2 and 3), and each point's snapshot (Fig. 5, 7b) and
+//! trajectories (Figs. 4, 7a), drawn by [`crate::plot`] as PNG and SVG.
+
+pub mod labels;
+
+use std::path::Path;
+
+use anyhow::Result;
+use beltsim_study::{Plan, Point};
+
+use crate::plot::{self, Curve};
+use crate::point_stats::PointStats;
+use crate::record::RunRecord;
+
+/// The legend entry of a point from axis `skip` on (see [`labels::legend`]).
+pub fn short_label(p: &Point, skip: usize) -> String {
+    labels::legend(p, skip)
+}
+
+/// Title of a study's figure: the study name, and what the figure shows.
+fn title(plan: &Plan, panel: Option<&str>, what: &str) -> String {
+    match panel {
+        Some(p) => format!("{} ({p}): {what}", plan.name),
+        None => format!("{}: {what}", plan.name),
+    }
+}
+
+/// Write the study's figures into `dir`, each as `.png` and `.svg`: `vx` (V_x against the
+/// first axis, a curve per value of the later axes), `profile_rho[_PANEL]` and
+/// `profile_ux[_PANEL]` (one per panel, all points when the study names none), and each
+/// recorded point's `snapshot_point_NNN` and `trajectory_point_NNN`.
+pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
+    vx_figure(dir, plan, stats)?;
+    profile_figures(dir, plan, stats)?;
+    frames(dir, plan)
+}
+
+/// V_x ± standard error across seeds against the first axis (the point index when the study
+/// has none), one curve per value of the later axes.
+fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
+    let xlabel = plan
+        .axes
+        .first()
+        .map_or_else(|| "point".into(), |k| labels::axis(k));
+    let mut curves: Vec<Curve> = Vec::new();
+    for (p, s) in plan.points.iter().zip(stats) {
+        if s.vx.n == 0 {
+            continue;
+        }
+        let mut label = short_label(p, 1);
+        if label.is_empty() && plan.axes.len() > 1 {
+            label = p.panel.clone().unwrap_or_default();
+        }
+        let x = p
+            .numeric
+            .first()
+            .copied()
+            .flatten()
+            .unwrap_or(f64::from(p.index));
+        let c = match curves.iter().position(|c| c.label == label) {
+            Some(i) => &mut curves[i],
+            None => {
+                curves.push(Curve {
+                    label,
+                    x: vec![],
+                    y: vec![],
+                    err: vec![],
+                });
+                let last = curves.len() - 1;
+                &mut curves[last]
+            }
+        };
+        c.x.push(x);
+        c.y.push(s.vx.mean);
+        c.err.push(s.vx_sem());
+    }
+    for c in &mut curves {
+        let mut order: Vec<usize> = (0..c.x.len()).collect();
+        order.sort_by(|&a, &b| c.x[a].total_cmp(&c.x[b]));
+        let pick = |v: &[f64]| order.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        (c.x, c.y, c.err) = (pick(&c.x), pick(&c.y), pick(&c.err));
+    }
+    if curves.is_empty() {
+        return Ok(());
+    }
+    plot::write_png(
+        &dir.join("vx.png"),
+        &title(
+            plan,
+            None,
+            &format!("V_x ± standard error over {} seeds", plan.seeds),
+        ),
+        &xlabel,
+        "V_x [m/s]",
+        &curves,
+    )
+}
+
+/// rho(z) and u_x(z) ± standard error against the height above the belt, per panel.
+fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
+    let mut panels: Vec<Option<String>> = Vec::new();
+    for p in &plan.points {
+        if !panels.contains(&p.panel) {
+            panels.push(p.panel.clone());
+        }
+    }
+    for panel in &panels {
+        let suffix = panel.as_ref().map(|p| format!("_{p}")).unwrap_or_default();
+        for (name, what, unit) in [
+            ("rho", "number density ρ(z)", "ρ [⟨d⟩⁻²]"),
+            ("ux", "horizontal velocity u_x(z)", "u_x [m/s]"),
+        ] {
+            let curves: Vec<Curve> = plan
+                .points
+                .iter()
+                .zip(stats)
+                .filter(|(p, s)| s.vx.n > 0 && p.panel == *panel)
+                .take(12)
+                .map(|(p, s)| {
+                    let v = if name == "rho" { &s.rho } else { &s.ux };
+                    Curve {
+                        label: short_label(p, 0),
+                        x: (0..v.len()).map(|k| plan.bin_centre_d(k)).collect(),
+                        y: v.iter()
+                            .map(|r| if r.n > 0 { r.mean } else { f64::NAN })
+                            .collect(),
+                        err: v.iter().map(|r| r.sem()).collect(),
+                    }
+                })
+                .collect();
+            if curves.is_empty() {
+                continue;
+            }
+            plot::write_png(
+                &dir.join(format!("profile_{name}{suffix}.png")),
+                &title(plan, panel.as_deref(), &format!("{what} ± standard error")),
+                "z above the belt [⟨d⟩]",
+                unit,
+                &curves,
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Snapshot and trajectory pictures of each point whose scene records them, from the point's
+/// first run with a record: `snapshot_point_NNN`, `trajectory_point_NNN`.
+fn frames(dir: &Path, plan: &Plan) -> Result<()> {
+    for p in &plan.points {
+        let Some(rec) = plan
+            .runs
+            .iter()
+            .filter(|r| r.point == p.index)
+            .find_map(|r| RunRecord::load(dir, r).ok().flatten())
+        else {
+            continue;
+        };
+        let d = rec.mean_diameter_m;
+        let l = rec.width_m / d;
+        let label = short_label(p, 0);
+        let label = if label.is_empty() {
+            String::new()
+        } else {
+            format!(" {label}")
+        };
+        if let Some(s) = rec.output.snapshots.last() {
+            let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
+            let n = s.x_m.len();
+            let vmax = (0..n).map(speed).fold(1e-12, f64::max);
+            // The fastest disc's arrow is ARROW_D long.
+            const ARROW_D: f64 = 1.5;
+            let frame = plot::Frame {
+                width_d: l,
+                discs: (0..n)
+                    .map(|k| {
+                        [
+                            s.x_m[k] / d,
+                            s.z_m[k] / d,
+                            0.5 * s.diameter_m[k] / d,
+                            speed(k),
+                        ]
+                    })
+                    .collect(),
+                arrows: (0..n)
+                    .map(|k| {
+                        [
+                            s.x_m[k] / d,
+                            s.z_m[k] / d,
+                            ARROW_D * s.vx_m_s[k] / vmax,
+                            ARROW_D * s.vz_m_s[k] / vmax,
+                        ]
+                    })
+                    .collect(),
+                paths: vec![],
+                belt_z_d: Some(s.belt_z_m / d),
+            };
+            plot::write_frame_png(
+                &dir.join(format!("snapshot_point_{:03}.png", p.index)),
+                &format!(
+                    "{}{label}: snapshot, cycle {}, seed {} (arrow {ARROW_D} ⟨d⟩ = {} m/s)",
+                    plan.name,
+                    s.cycle,
+                    rec.run.seed,
+                    labels::number(vmax, "m/s")
+                ),
+                &frame,
+            )?;
+        }
+        if let Some(t) = &rec.output.trajectory {
+            let discs = t.x_m.first().map_or(0, Vec::len);
+            let frame = plot::Frame {
+                width_d: l,
+                discs: vec![],
+                arrows: vec![],
+                paths: (0..discs)
+                    .map(|k| {
+                        t.x_m
+                            .iter()
+                            .zip(&t.z_m)
+                            .map(|(x, z)| (x[k] / d, z[k] / d))
+                            .collect()
+                    })
+                    .collect(),
+                belt_z_d: t.belt_z_m.first().map(|b| b / d),
+            };
+            plot::write_frame_png(
+                &dir.join(format!("trajectory_point_{:03}.png", p.index)),
+                &format!(
+                    "{}{label}: trajectories over one cycle, every {} steps, seed {}",
+                    plan.name, t.every_steps, rec.run.seed
+                ),
+                &frame,
+            )?;
+        }
+    }
+    Ok(())
+}

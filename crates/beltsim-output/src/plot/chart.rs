@@ -1,0 +1,232 @@
+//! A chart of curves on one drawing area, whatever the backend: lines through markers, error
+//! bars (mean ± standard error), axes with ticks and a light grid, and a legend placed in the
+//! emptiest corner.
+
+use anyhow::{anyhow, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::style::{self, Marker};
+use super::Curve;
+
+/// Error of a drawing backend as text (their error types are generic and not `Sync`).
+pub(super) fn backend<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e}")
+}
+
+/// `[lo, hi]` of the finite values of `v`, padded by 5%; `(0, 1)` when there are none.
+pub(super) fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for x in v.filter(|x| x.is_finite()) {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if (hi - lo).abs() < 1e-300 {
+        let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+        return (lo - d, hi + d);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+/// The finite `(x, y, err)` points of a curve, the error 0 where it is not finite.
+fn points(c: &Curve) -> Vec<(f64, f64, f64)> {
+    c.x.iter()
+        .zip(&c.y)
+        .enumerate()
+        .filter(|(_, (x, y))| x.is_finite() && y.is_finite())
+        .map(|(i, (&x, &y))| {
+            let e = c
+                .err
+                .get(i)
+                .copied()
+                .filter(|e| e.is_finite())
+                .unwrap_or(0.0);
+            (x, y, e.abs())
+        })
+        .collect()
+}
+
+/// Runs of consecutive finite points: a line is broken where a value is missing.
+fn segments(c: &Curve) -> Vec<Vec<(f64, f64)>> {
+    let mut out = vec![];
+    let mut cur = vec![];
+    for (x, y) in c.x.iter().zip(&c.y) {
+        if x.is_finite() && y.is_finite() {
+            cur.push((*x, *y));
+        } else if !cur.is_empty() {
+            out.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+/// The corner of the data box with the fewest points near it (in a 40% x 40% window), for
+/// the legend.
+fn emptiest_corner(curves: &[Curve], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+    let corners = [
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0),
+        (SeriesLabelPosition::UpperRight, 1.0, 1.0),
+        (SeriesLabelPosition::LowerRight, 1.0, 0.0),
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+    ];
+    let mut best = (usize::MAX, SeriesLabelPosition::UpperLeft);
+    for (pos, cx, cy) in corners {
+        let n = curves
+            .iter()
+            .flat_map(points)
+            .filter(|(px, py, _)| {
+                let u = (px - x.0) / (x.1 - x.0);
+                let v = (py - y.0) / (y.1 - y.0);
+                (u - cx).abs() < 0.45 && (v - cy).abs() < 0.45
+            })
+            .count();
+        if n < best.0 {
+            best = (n, pos);
+        }
+    }
+    best.1
+}
+
+/// Tick label: up to four significant digits, no trailing zeros, a true minus sign.
+pub(super) fn tick(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return "0".into();
+    }
+    let a = v.abs();
+    let s = if !(1e-3..1e5).contains(&a) {
+        format!("{v:.1e}")
+    } else {
+        let digits = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
+        let s = format!("{v:.digits$}");
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    s.replace('-', "\u{2212}")
+}
+
+/// Draw `curves` with `title` and axis descriptions on `root`.
+pub(super) fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    curves: &[Curve],
+) -> Result<()> {
+    root.fill(&WHITE).map_err(backend)?;
+    let x = range(curves.iter().flat_map(|c| c.x.iter().copied()));
+    let y = range(
+        curves
+            .iter()
+            .flat_map(points)
+            .flat_map(|(_, y, e)| [y - e, y + e]),
+    );
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, style::text(style::TITLE_PX))
+        .margin(18)
+        .x_label_area_size(62)
+        .y_label_area_size(92)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(backend)?;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .y_desc(ylabel)
+        .axis_desc_style(style::text(style::LABEL_PX))
+        .label_style(style::text(style::TICK_PX))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .x_labels(8)
+        .y_labels(8)
+        .max_light_lines(1)
+        .light_line_style(RGBColor(240, 240, 240))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .axis_style(BLACK.stroke_width(1))
+        .draw()
+        .map_err(backend)?;
+    let labelled = curves.iter().filter(|c| !c.label.is_empty()).count();
+    for (i, c) in curves.iter().enumerate() {
+        let col = style::colour(i);
+        let line = col.stroke_width(2);
+        for seg in segments(c) {
+            chart
+                .draw_series(LineSeries::new(seg, line))
+                .map_err(backend)?;
+        }
+        let pts = points(c);
+        // Error bars: a vertical line from mean - sem to mean + sem with caps.
+        let bar = col.stroke_width(2);
+        for &(px, py, e) in pts.iter().filter(|p| p.2 > 0.0) {
+            chart
+                .draw_series([PathElement::new(vec![(px, py - e), (px, py + e)], bar)])
+                .map_err(backend)?;
+            chart
+                .draw_series([py - e, py + e].map(|y| {
+                    EmptyElement::at((px, y)) + PathElement::new(vec![(-5, 0), (5, 0)], bar)
+                }))
+                .map_err(backend)?;
+        }
+        let anno = match style::marker(i) {
+            Marker::Circle => chart.draw_series(
+                pts.iter()
+                    .map(|&(px, py, _)| Circle::new((px, py), 5, col.filled())),
+            ),
+            Marker::Square => chart.draw_series(pts.iter().map(|&(px, py, _)| {
+                EmptyElement::at((px, py)) + Rectangle::new([(-4, -4), (4, 4)], col.filled())
+            })),
+            Marker::Triangle => chart.draw_series(
+                pts.iter()
+                    .map(|&(px, py, _)| TriangleMarker::new((px, py), 6, col.filled())),
+            ),
+            Marker::Cross => chart.draw_series(
+                pts.iter()
+                    .map(|&(px, py, _)| Cross::new((px, py), 5, col.stroke_width(2))),
+            ),
+        }
+        .map_err(backend)?;
+        if !c.label.is_empty() {
+            let anno = anno.label(c.label.as_str());
+            let line = move |(lx, ly): (i32, i32)| {
+                EmptyElement::at((lx + 12, ly))
+                    + PathElement::new(vec![(-12, 0), (12, 0)], col.stroke_width(2))
+            };
+            match style::marker(i) {
+                Marker::Circle => {
+                    anno.legend(move |p| line(p) + Circle::new((0, 0), 5, col.filled()))
+                }
+                Marker::Square => {
+                    anno.legend(move |p| line(p) + Rectangle::new([(-4, -4), (4, 4)], col.filled()))
+                }
+                Marker::Triangle => {
+                    anno.legend(move |p| line(p) + TriangleMarker::new((0, 0), 6, col.filled()))
+                }
+                Marker::Cross => {
+                    anno.legend(move |p| line(p) + Cross::new((0, 0), 5, col.stroke_width(2)))
+                }
+            };
+        }
+    }
+    if labelled > 0 {
+        chart
+            .configure_series_labels()
+            .position(emptiest_corner(curves, x, y))
+            .label_font(style::text(style::TICK_PX))
+            .background_style(WHITE.mix(0.9))
+            .border_style(RGBColor(160, 160, 160))
+            .margin(12)
+            .legend_area_size(34)
+            .draw()
+            .map_err(backend)?;
+    }
+    root.present().map_err(backend)?;
+    Ok(())
+}

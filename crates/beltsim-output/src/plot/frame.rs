@@ -1,0 +1,266 @@
+//! A picture of the periodic cell in the lab frame, whatever the backend: discs to scale
+//! coloured by speed with a colour bar, velocity arrows, trajectories, and the belt. Both axes
+//! share one scale, and the canvas takes the aspect of the cell, so the picture fills it.
+
+use anyhow::Result;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::chart::{backend, tick};
+use super::style;
+use super::Frame;
+
+/// Width of the cell on a PNG (px).
+const CELL_PX: f64 = 1100.0;
+/// Largest and smallest height of the cell on a PNG (px).
+const CELL_MAX_PX: f64 = 1100.0;
+const CELL_MIN_PX: f64 = 160.0;
+/// Space around the cell (px): left (z ticks and description), right, top (title), bottom.
+const LEFT: u32 = 100;
+const RIGHT: u32 = 24;
+const TOP: u32 = 54;
+const BOTTOM: u32 = 70;
+/// Width of the colour bar's strip (px), when the frame has discs.
+const BAR: u32 = 130;
+
+/// The picture's geometry: the periodic width, the height range drawn, and the canvas size.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Layout {
+    /// Periodic width L (`<d>`).
+    pub l: f64,
+    /// Heights drawn (`<d>`).
+    pub z: (f64, f64),
+    /// Canvas (px).
+    pub size: (u32, u32),
+    /// Whether a colour bar is drawn.
+    pub bar: bool,
+}
+
+/// The layout of `frame`: x spans `[0, L)`, z the discs, paths and belt with a margin of half a
+/// `<d>`, and the canvas is sized so that one `<d>` is as long on both axes.
+pub(super) fn layout(frame: &Frame) -> Layout {
+    let l = if frame.width_d.is_finite() && frame.width_d > 0.0 {
+        frame.width_d
+    } else {
+        1.0
+    };
+    let zs = frame
+        .discs
+        .iter()
+        .flat_map(|d| [d[1] - d[2], d[1] + d[2]])
+        .chain(frame.paths.iter().flatten().map(|p| p.1))
+        .chain(frame.belt_z_d);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for z in zs.filter(|z| z.is_finite()) {
+        lo = lo.min(z);
+        hi = hi.max(z);
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    // Room below the belt for its name.
+    let below = frame
+        .belt_z_d
+        .filter(|b| b.is_finite())
+        .map_or(lo, |b| b - 1.0);
+    let z = (lo.min(below) - 0.5, hi + 0.5);
+    let mut w = CELL_PX;
+    let mut h = w * (z.1 - z.0) / l;
+    if h > CELL_MAX_PX {
+        w *= CELL_MAX_PX / h;
+        h = CELL_MAX_PX;
+    }
+    let h = h.max(CELL_MIN_PX);
+    let bar = !frame.discs.is_empty();
+    let width = LEFT + w.round() as u32 + RIGHT + if bar { BAR } else { 0 };
+    Layout {
+        l,
+        z,
+        size: (width, TOP + h.round() as u32 + BOTTOM),
+        bar,
+    }
+}
+
+/// Draw `frame` on `root`, laid out by `lay`.
+pub(super) fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    lay: &Layout,
+    title: &str,
+    frame: &Frame,
+) -> Result<()> {
+    root.fill(&WHITE).map_err(backend)?;
+    let (main, bar_area) = if lay.bar {
+        let (a, b) = root.split_horizontally(lay.size.0 - BAR);
+        (a, Some(b))
+    } else {
+        (root.clone(), None)
+    };
+    let l = lay.l;
+    let mut chart = ChartBuilder::on(&main)
+        .caption(title, style::text(style::TITLE_PX))
+        .margin_right(RIGHT)
+        .margin_left(12)
+        .margin_top(10)
+        .x_label_area_size(BOTTOM - 10)
+        .y_label_area_size(LEFT)
+        .build_cartesian_2d(0.0..l, lay.z.0..lay.z.1)
+        .map_err(backend)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x [⟨d⟩]")
+        .y_desc("z [⟨d⟩]")
+        .axis_desc_style(style::text(style::LABEL_PX))
+        .label_style(style::text(style::TICK_PX))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .axis_style(BLACK.stroke_width(1))
+        .draw()
+        .map_err(backend)?;
+    // Pixels per <d> on the x axis: the discs' radii.
+    let px_per_d = f64::from(chart.plotting_area().dim_in_pixel().0) / l;
+    let speed_max = frame
+        .discs
+        .iter()
+        .map(|d| d[3])
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    let wrap = |x: f64| x.rem_euclid(l);
+    // Trajectories: broken where a path wraps through the periodic boundary.
+    for (i, p) in frame.paths.iter().enumerate() {
+        let col = style::colour(i).mix(0.85);
+        let mut seg: Vec<(f64, f64)> = vec![];
+        let mut segs = vec![];
+        for &(x, z) in p {
+            let x = wrap(x);
+            if let Some(&(px, _)) = seg.last() {
+                if (x - px).abs() > 0.5 * l {
+                    segs.push(std::mem::take(&mut seg));
+                }
+            }
+            seg.push((x, z));
+        }
+        segs.push(seg);
+        for s in segs.into_iter().filter(|s| !s.is_empty()) {
+            chart
+                .draw_series(LineSeries::new(s.iter().copied(), col.stroke_width(2)))
+                .map_err(backend)?;
+        }
+    }
+    // Discs to scale, coloured by speed, with a thin outline.
+    let t = |v: f64| if speed_max > 0.0 { v / speed_max } else { 0.0 };
+    chart
+        .draw_series(frame.discs.iter().map(|d| {
+            let r = (d[2] * px_per_d).max(1.0);
+            Circle::new((wrap(d[0]), d[1]), r, style::viridis(t(d[3])).filled())
+        }))
+        .map_err(backend)?;
+    chart
+        .draw_series(frame.discs.iter().map(|d| {
+            let r = (d[2] * px_per_d).max(1.0);
+            Circle::new((wrap(d[0]), d[1]), r, RGBColor(40, 40, 40).stroke_width(1))
+        }))
+        .map_err(backend)?;
+    // Velocity arrows: a shaft and a head of 0.3 <d> at ±25 degrees.
+    for a in &frame.arrows {
+        let (x0, z0) = (wrap(a[0]), a[1]);
+        let len = a[2].hypot(a[3]);
+        if len.is_nan() || len <= 0.05 {
+            continue;
+        }
+        let (x1, z1) = (x0 + a[2], z0 + a[3]);
+        let (ux, uz) = (a[2] / len, a[3] / len);
+        let head = 0.3_f64.min(0.5 * len);
+        let (c, s) = (25f64.to_radians().cos(), 25f64.to_radians().sin());
+        let left = (x1 - head * (ux * c - uz * s), z1 - head * (uz * c + ux * s));
+        let right = (x1 - head * (ux * c + uz * s), z1 - head * (uz * c - ux * s));
+        let ink = RGBColor(20, 20, 20).stroke_width(2);
+        chart
+            .draw_series([
+                PathElement::new(vec![(x0, z0), (x1, z1)], ink),
+                PathElement::new(vec![left, (x1, z1), right], ink),
+            ])
+            .map_err(backend)?;
+    }
+    // The belt.
+    if let Some(b) = frame.belt_z_d.filter(|b| b.is_finite()) {
+        chart
+            .draw_series([PathElement::new(
+                vec![(0.0, b), (l, b)],
+                RGBColor(90, 90, 90).stroke_width(3),
+            )])
+            .map_err(backend)?;
+        chart
+            .draw_series([Text::new(
+                "belt",
+                (0.01 * l, b - 0.15),
+                style::text(style::TICK_PX)
+                    .color(&RGBColor(90, 90, 90))
+                    .pos(Pos::new(HPos::Left, VPos::Top)),
+            )])
+            .map_err(backend)?;
+    }
+    if let Some(area) = bar_area {
+        let rows = chart.plotting_area().get_pixel_range().1;
+        colour_bar(&area, rows, speed_max)?;
+    }
+    root.present().map_err(backend)?;
+    Ok(())
+}
+
+/// The speed colour bar, 0 to `vmax` (m/s), on the strip `area`, spanning the pixel rows
+/// `rows` of the cell.
+fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    rows: std::ops::Range<i32>,
+    vmax: f64,
+) -> Result<()> {
+    let top = if vmax > 0.0 { vmax } else { 1.0 };
+    let (bx0, bx1) = (18, 40);
+    let (y0, y1) = (rows.start, rows.end);
+    let h = f64::from((y1 - y0).max(1));
+    let steps = (y1 - y0).max(1);
+    for k in 0..steps {
+        let t = (f64::from(k) + 0.5) / h;
+        let y = y1 - k;
+        area.draw(&Rectangle::new(
+            [(bx0, y - 1), (bx1, y)],
+            style::viridis(t).filled(),
+        ))
+        .map_err(backend)?;
+    }
+    area.draw(&Rectangle::new(
+        [(bx0, y0), (bx1, y1)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(backend)?;
+    // Ticks every 1, 2 or 5 times a power of ten, about five of them.
+    let raw = top / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
+    let label = style::text(style::TICK_PX).pos(Pos::new(HPos::Left, VPos::Center));
+    let mut v = 0.0;
+    while v <= top * (1.0 + 1e-9) {
+        let y = y1 - ((v / top) * h).round() as i32;
+        area.draw(&PathElement::new(vec![(bx1, y), (bx1 + 5, y)], BLACK))
+            .map_err(backend)?;
+        area.draw(&Text::new(tick(v), (bx1 + 8, y), label.clone()))
+            .map_err(backend)?;
+        v += step;
+    }
+    // The description, upright beside the ticks.
+    area.draw(&Text::new(
+        "|v| [m/s]",
+        (bx1 + 62, (y0 + y1) / 2),
+        style::text(style::LABEL_PX)
+            .transform(FontTransform::Rotate270)
+            .pos(Pos::new(HPos::Center, VPos::Center)),
+    ))
+    .map_err(backend)?;
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! Figures drawn with `plotters`, each written twice: as a PNG (bitmap backend, text from the
+//! font embedded in the crate) and as an SVG beside it (same name, `.svg`), which the study
+//! report inlines. Curves with error bars ([`write_png`]), and pictures of the cell
+//! ([`write_frame_png`]).
+
+mod chart;
+mod frame;
+pub mod style;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use plotters::prelude::*;
+
+use crate::atomic::write_atomic;
+
+/// One curve.
+#[derive(Clone, Debug)]
+pub struct Curve {
+    /// Legend text (none when empty).
+    pub label: String,
+    /// Abscissae.
+    pub x: Vec<f64>,
+    /// Ordinates; NaN where a value is missing (the line is broken there).
+    pub y: Vec<f64>,
+    /// Error bar half-heights (standard errors); NaN or empty for none.
+    pub err: Vec<f64>,
+}
+
+/// Size of a curve figure (px).
+const CHART_SIZE: (u32, u32) = (960, 640);
+
+/// The SVG sibling of a figure's path: `vx.png` -> `vx.svg`.
+pub fn svg_path(png: &Path) -> PathBuf {
+    png.with_extension("svg")
+}
+
+/// Draw `curves` (lines through markers, error bars of ± `err`) with `title` and axis
+/// descriptions, and write `path` (PNG) and its `.svg` sibling.
+pub fn write_png(
+    path: &Path,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    curves: &[Curve],
+) -> Result<()> {
+    style::ensure_font()?;
+    let (w, h) = CHART_SIZE;
+    let mut px = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut px, (w, h)).into_drawing_area();
+        chart::draw(&root, title, xlabel, ylabel, curves)
+            .with_context(|| format!("drawing {}", path.display()))?;
+    }
+    write_png_bytes(path, &px, (w, h))?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        chart::draw(&root, title, xlabel, ylabel, curves)
+            .with_context(|| format!("drawing {}", svg_path(path).display()))?;
+    }
+    write_atomic(&svg_path(path), svg.as_bytes())
+}
+
+/// A picture of the system in the lab frame, lengths in units of `<d>`: discs (a snapshot),
+/// velocity arrows and paths (trajectories), with the belt as a line.
+#[derive(Clone, Debug, Default)]
+pub struct Frame {
+    /// Periodic width L (`<d>`): x is drawn in `[0, L)`.
+    pub width_d: f64,
+    /// Discs: centre x, centre z, radius (`<d>`), and speed (m/s), which colours the disc
+    /// (0 to the frame's largest speed, shown on a colour bar).
+    pub discs: Vec<[f64; 4]>,
+    /// Arrows: start x, z and extent dx, dz (`<d>`).
+    pub arrows: Vec<[f64; 4]>,
+    /// Paths (x unwrapped, z) (`<d>`): drawn wrapped into `[0, L)`.
+    pub paths: Vec<Vec<(f64, f64)>>,
+    /// Belt height (`<d>`), if known.
+    pub belt_z_d: Option<f64>,
+}
+
+/// Draw `frame` with equal scales on both axes, on a canvas of the cell's aspect, and write
+/// `path` (PNG) and its `.svg` sibling.
+pub fn write_frame_png(path: &Path, title: &str, frame: &Frame) -> Result<()> {
+    style::ensure_font()?;
+    let lay = frame::layout(frame);
+    let (w, h) = lay.size;
+    let mut px = vec![255u8; (w as usize) * (h as usize) * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut px, (w, h)).into_drawing_area();
+        frame::draw(&root, &lay, title, frame)
+            .with_context(|| format!("drawing {}", path.display()))?;
+    }
+    write_png_bytes(path, &px, (w, h))?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        frame::draw(&root, &lay, title, frame)
+            .with_context(|| format!("drawing {}", svg_path(path).display()))?;
+    }
+    write_atomic(&svg_path(path), svg.as_bytes())
+}
+
+/// Encode an RGB raster as a PNG and write it atomically.
+fn write_png_bytes(path: &Path, px: &[u8], (w, h): (u32, u32)) -> Result<()> {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().context("png header")?;
+        wr.write_image_data(px).context("png data")?;
+    }
+    write_atomic(path, &bytes)
+}
+
+/// `log10(x)` for a log-log figure; NaN where `x <= 0` (a point the figure leaves out).
+pub fn log10(x: f64) -> f64 {
+    if x > 0.0 {
+        x.log10()
+    } else {
+        f64::NAN
+    }
+}
