@@ -106,9 +106,10 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
             c.bound
         );
     }
-    let cycles = protocol.transient_cycles + protocol.average_cycles;
-    let steps = cycles * r.steps_per_cycle;
-    let settle_steps = (protocol.settle_max_s / r.dt_s).ceil() as u64;
+    // In floating point: no scene, however long, overflows the count.
+    let cycles = protocol.transient_cycles as f64 + protocol.average_cycles as f64;
+    let steps = cycles * r.steps_per_cycle as f64;
+    let settle_steps = (protocol.settle_max_s / r.dt_s).ceil();
     println!(
         "integrator       {} dt = {:.6e} s ({} steps per cycle, {:.1} steps per shortest contact)",
         r.scheme.name(),
@@ -127,20 +128,32 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
         i.belt_speed_m_s.max(i.drop_speed_m_s), i.overlap, i.limit, i.max_speed_m_s
     );
     println!(
-        "protocol         settle < {:.3e} m^2/s^2 (at most {} s), {} + {} cycles = {} steps shaking",
+        "protocol         settle < {:.3e} m^2/s^2 (at most {} s), {} + {} cycles = {:.0} steps shaking",
         protocol.settle_threshold_m2_s2,
         protocol.settle_max_s,
         protocol.transient_cycles,
         protocol.average_cycles,
         steps
     );
-    let est = steps as f64 * model.count as f64 / PARTICLE_STEPS_PER_S;
-    let est_max = (steps + settle_steps) as f64 * model.count as f64 / PARTICLE_STEPS_PER_S;
+    let est = steps * model.count as f64 / PARTICLE_STEPS_PER_S;
+    let est_max = (steps + settle_steps) * model.count as f64 / PARTICLE_STEPS_PER_S;
     println!(
         "estimated time   {:.1} s shaking (+ up to {:.1} s settling), one thread at ~{:.0e} particle-steps/s",
         est,
         est_max - est,
         PARTICLE_STEPS_PER_S
+    );
+    let need = scene.resources(&r);
+    println!(
+        "resources        about {:.1} MiB of memory, at most {:.3e} steps = {:.3e} particle-steps (limits: {}, {:e} particle-steps)",
+        need.memory_bytes / (1024.0 * 1024.0),
+        need.steps,
+        need.particle_steps,
+        scene
+            .limits
+            .max_memory_gib
+            .map_or("the machine's memory".to_string(), |g| format!("{g} GiB")),
+        scene.limits.max_particle_steps
     );
     match report {
         Ok(_) => {

@@ -25,6 +25,7 @@ pub mod math;
 pub mod model;
 pub mod neighbors;
 pub mod observe;
+pub mod resources;
 pub mod rng;
 mod setup;
 pub mod sim;
@@ -36,5 +37,6 @@ pub use model::{
     WallMass,
 };
 pub use observe::{Block, Series, Snapshot, Trajectory};
+pub use resources::Resources;
 pub use sim::{DiscInit, Event, Progress, RunOutput, SettleOutcome, Simulation, Variant};
 pub use stability::{ContactCase, StabilityReport};

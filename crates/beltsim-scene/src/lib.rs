@@ -10,7 +10,8 @@
 //!
 //! Inside: `schema` (the serde structs, with their defaults), `load` (text to a [`Scene`], with
 //! error locations), `overrides` (`--set`), `validate` (values, placement, stability) and
-//! `convert` (scene units to the kernel's SI model and protocol); everything public is
+//! `convert` (scene units to the kernel's SI model and protocol), `ranges` (the valid range of
+//! every number, and the resource limits); everything public is
 //! re-exported here.
 #![forbid(unsafe_code)]
 
@@ -18,6 +19,7 @@ mod convert;
 mod error;
 mod load;
 mod overrides;
+pub mod ranges;
 mod schema;
 mod validate;
 
@@ -25,6 +27,7 @@ pub use error::SceneError;
 pub use load::LoadedScene;
 pub use overrides::apply_override;
 pub use schema::{
-    BeltSpec, BoxSpec, ContactSpec, DampingUnits, DtName, DtSpec, GuardSpec, IntegratorSpec, Meta,
-    ObstacleMass, ObstacleSpec, OutputSpec, Particles, ProtocolSpec, Scene, SchemeSpec, WallMass,
+    BeltSpec, BoxSpec, ContactSpec, DampingUnits, DtName, DtSpec, GuardSpec, IntegratorSpec,
+    LimitSpec, Meta, ObstacleMass, ObstacleSpec, OutputSpec, Particles, ProtocolSpec, Scene,
+    SchemeSpec, WallMass,
 };

@@ -326,6 +326,26 @@ impl Default for GuardSpec {
     }
 }
 
+/// `[limits]`: what setup refuses before a run starts (see [`crate::ranges`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitSpec {
+    /// Most particle-steps (discs x steps, settling included) a run may take (default 1e14,
+    /// about a month of one core at 4e7 particle-steps/s).
+    pub max_particle_steps: f64,
+    /// Most memory a run may need (GiB; default: this machine's memory).
+    pub max_memory_gib: Option<f64>,
+}
+
+impl Default for LimitSpec {
+    fn default() -> Self {
+        Self {
+            max_particle_steps: 1e14,
+            max_memory_gib: None,
+        }
+    }
+}
+
 /// A whole scene file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -351,4 +371,6 @@ pub struct Scene {
     pub output: OutputSpec,
     /// `[guards]`
     pub guards: GuardSpec,
+    /// `[limits]`
+    pub limits: LimitSpec,
 }

@@ -31,6 +31,8 @@ impl Scene {
                 Err(err(key, format!("must be zero or positive, got {v}")))
             }
         };
+        // Every number in its range first: what follows computes with them.
+        crate::ranges::check(self, file)?;
         let p = &self.particles;
         if p.count == 0 {
             return Err(err("particles.count", "must be at least 1".into()));
@@ -220,9 +222,13 @@ impl Scene {
 
     /// Check the time step against the stability bounds (the error names `integrator.dt_s`) and
     /// the contacts against the scene's fastest impact (`contact.stiffness_g_m_per_d`).
+    ///
+    /// Then the run's resources ([`Scene::resources`]): a run that would need more memory than
+    /// `limits.max_memory_gib` (default: this machine's) or more particle-steps than
+    /// `limits.max_particle_steps` is refused, with the estimate and the key that sets it.
     pub fn check_stability(&self, file: &str) -> Result<phys::StabilityReport, SceneError> {
         let (model, protocol) = self.to_kernel();
-        phys::stability::analyze(&model, &protocol).map_err(|r| SceneError {
+        let report = phys::stability::analyze(&model, &protocol).map_err(|r| SceneError {
             file: file.to_string(),
             key: match r.kind {
                 phys::stability::RefusalKind::TimeStep => "integrator.dt_s",
@@ -230,6 +236,65 @@ impl Scene {
             }
             .into(),
             reason: r.to_string(),
-        })
+        })?;
+        let need = self.resources(&report);
+        let err = |key: &str, reason: String| SceneError {
+            file: file.to_string(),
+            key: key.to_string(),
+            reason,
+        };
+        let gib = 1024.0 * 1024.0 * 1024.0;
+        let (limit, whose) = match self.limits.max_memory_gib {
+            Some(g) => (g * gib, "limits.max_memory_gib"),
+            None => (
+                crate::ranges::machine_memory_bytes().unwrap_or(f64::INFINITY),
+                "this machine's memory",
+            ),
+        };
+        if need.memory_bytes > limit {
+            return Err(err(
+                "particles.count",
+                format!(
+                    "the run would need about {:.3} GiB of memory ({} discs, {:.3e} lattice columns, \
+                     {:.3e} samples), more than {} ({:.3} GiB; raise limits.max_memory_gib to \
+                     allow it)",
+                    need.memory_bytes / gib,
+                    self.particles.count,
+                    need.lattice_columns,
+                    (self.protocol.transient_cycles as f64 + self.protocol.average_cycles as f64)
+                        * self.protocol.samples_per_cycle as f64,
+                    whose,
+                    limit / gib
+                ),
+            ));
+        }
+        if need.particle_steps > self.limits.max_particle_steps {
+            return Err(err(
+                "protocol.average_cycles",
+                format!(
+                    "the run would take about {:.3e} particle-steps ({:.3e} steps of {:e} s, \
+                     {} discs; about {:.1e} core-hours at 4e7 particle-steps/s), more than \
+                     limits.max_particle_steps = {:e} (raise it to allow the run)",
+                    need.particle_steps,
+                    need.steps,
+                    report.dt_s,
+                    self.particles.count,
+                    need.particle_steps / 4e7 / 3600.0,
+                    self.limits.max_particle_steps
+                ),
+            ));
+        }
+        Ok(report)
+    }
+
+    /// The estimated memory and steps of a run of this scene at the step of `report`.
+    pub fn resources(&self, report: &phys::StabilityReport) -> phys::Resources {
+        let (model, protocol) = self.to_kernel();
+        phys::resources::estimate(
+            &model,
+            &protocol,
+            report.dt_s,
+            report.steps_per_cycle as f64,
+        )
     }
 }
