@@ -1,7 +1,7 @@
 //! Progress on stderr. On a terminal, `indicatif` bars redrawn in place (at most 10 times a
 //! second), each line fitted to the terminal's width: the bar takes the columns the text leaves,
-//! and a text too long for the terminal is cut, so that no line wraps. Off a terminal (logs, CI),
-//! a line every 10%.
+//! and a text too long for the terminal is cut, so that no line wraps. Off a terminal (logs,
+//! CI), a line every 10%.
 
 use std::borrow::Cow;
 use std::io::IsTerminal;
@@ -24,7 +24,8 @@ fn eta(elapsed: f64, f: f64) -> String {
     }
 }
 
-/// Columns of the terminal on stderr (80 where it does not say).
+/// Columns of the terminal on stderr (80 where it does not say). indicatif fills each line to
+/// this width and lets the terminal move to the next line.
 fn term_width() -> usize {
     let (_, cols) = console::Term::stderr().size();
     if cols == 0 {
@@ -34,18 +35,43 @@ fn term_width() -> usize {
     }
 }
 
-/// A bar line `PREFIX [BAR] MSG`: `msg` is cut so that the line, with a bar of [`MIN_BAR`]
-/// columns, fits `width`; the bar takes what is left.
-fn fitted<'a>(prefix: &str, msg: &'a str, width: usize) -> Cow<'a, str> {
-    // "PREFIX [" + "] " around the bar, and one column spare against an early wrap.
-    let fixed = console::measure_text_width(prefix) + 4 + 1 + MIN_BAR;
-    console::truncate_str(msg, width.saturating_sub(fixed), "…")
+/// The text after the bar of a line `PREFIX [BAR] HEAD STATUS TAIL`: the status is cut so that
+/// the line, with a bar of [`MIN_BAR`] columns, fits `width` (then the tail, the head last); the
+/// bar takes the columns left.
+fn line_text(prefix: &str, head: &str, status: &str, tail: &str, width: usize) -> String {
+    // "PREFIX [" + "] " around the bar.
+    let room = width.saturating_sub(console::measure_text_width(prefix) + 4 + MIN_BAR);
+    let msg = [head, status, tail]
+        .iter()
+        .filter(|t| !t.is_empty())
+        .copied()
+        .collect::<Vec<_>>()
+        .join(" ");
+    if console::measure_text_width(&msg) <= room {
+        return msg;
+    }
+    let fixed = console::measure_text_width(head) + console::measure_text_width(tail) + 2;
+    if fixed < room {
+        let cut: Cow<'_, str> = console::truncate_str(status, room - fixed, "…");
+        return format!("{head} {cut} {tail}");
+    }
+    console::truncate_str(&format!("{head} {tail}"), room, "…").into_owned()
 }
 
 fn style(indent: &str) -> ProgressStyle {
     ProgressStyle::with_template(&format!("{indent}{{prefix}} [{{wide_bar}}] {{msg}}"))
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("#>-")
+}
+
+/// A bar not yet drawn, with its length, style and prefix (the label cut to a third of the
+/// terminal, the rest of the line being its status), all set before anything draws it.
+fn configured(label: &str, indent: &str) -> ProgressBar {
+    let b = ProgressBar::hidden();
+    b.set_length(STEPS);
+    b.set_style(style(indent));
+    b.set_prefix(console::truncate_str(label, term_width() / 3, "…").into_owned());
+    b
 }
 
 fn position(fraction: f64) -> u64 {
@@ -66,11 +92,20 @@ pub struct Bar {
 impl Bar {
     /// A bar titled `label`; `enabled = false` draws nothing.
     pub fn new(label: &str, enabled: bool) -> Self {
+        Self::drawn_by(label, enabled, None)
+    }
+
+    /// A bar drawn on stderr by itself, or as a line of `multi`.
+    fn drawn_by(label: &str, enabled: bool, multi: Option<&MultiProgress>) -> Self {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
-            let b =
-                ProgressBar::with_draw_target(Some(STEPS), ProgressDrawTarget::stderr_with_hz(HZ));
-            Self::setup(&b, label, "");
-            b
+            let b = configured(label, "");
+            match multi {
+                Some(m) => m.add(b),
+                None => {
+                    b.set_draw_target(ProgressDrawTarget::stderr_with_hz(HZ));
+                    b
+                }
+            }
         });
         Self {
             label: label.to_string(),
@@ -79,12 +114,6 @@ impl Bar {
             bar,
             enabled,
         }
-    }
-
-    fn setup(b: &ProgressBar, label: &str, indent: &str) {
-        b.set_style(style(indent));
-        // The label is cut to a third of the terminal, the rest of the line being its status.
-        b.set_prefix(console::truncate_str(label, term_width() / 3, "…").into_owned());
     }
 
     /// Report `fraction` in [0, 1] done, with a status text.
@@ -96,13 +125,13 @@ impl Bar {
         let elapsed = self.start.elapsed().as_secs_f64();
         match &self.bar {
             Some(b) => {
-                let msg = format!(
-                    "{:5.1}% {status} elapsed {elapsed:.0}s ETA {}",
-                    100.0 * f,
-                    eta(elapsed, f)
-                );
-                let prefix = b.prefix();
-                b.set_message(fitted(&prefix, &msg, term_width()).into_owned());
+                b.set_message(line_text(
+                    &b.prefix(),
+                    &format!("{:5.1}%", 100.0 * f),
+                    status,
+                    &format!("elapsed {elapsed:.0}s ETA {}", eta(elapsed, f)),
+                    term_width(),
+                ));
                 b.set_position(position(f));
             }
             None => {
@@ -154,14 +183,10 @@ pub struct Board {
 impl Board {
     /// A board titled `label`; `enabled = false` draws nothing.
     pub fn new(label: &str, enabled: bool) -> Self {
-        let mut bar = Bar::new(label, enabled);
-        let multi = bar.bar.take().map(|b| {
-            let m = MultiProgress::with_draw_target(ProgressDrawTarget::stderr_with_hz(HZ));
-            bar.bar = Some(m.add(b));
-            m
-        });
+        let multi = (enabled && std::io::stderr().is_terminal())
+            .then(|| MultiProgress::with_draw_target(ProgressDrawTarget::stderr_with_hz(HZ)));
         Self {
-            bar,
+            bar: Bar::drawn_by(label, enabled, multi.as_ref()),
             multi,
             rows: Vec::new(),
         }
@@ -187,20 +212,18 @@ impl Board {
             let b = match self.rows.iter().find(|(l, _)| *l == r.label) {
                 Some((_, b)) => b.clone(),
                 None => {
-                    let b = multi.add(ProgressBar::hidden());
-                    b.set_length(STEPS);
-                    Bar::setup(&b, &format!("{:<28}", r.label), "  ");
+                    let b = multi.add(configured(&format!("{:<28}", r.label), "  "));
                     self.rows.push((r.label.clone(), b.clone()));
                     b
                 }
             };
-            let msg = format!(
-                "{:5.1}% ETA {}",
-                100.0 * r.fraction.clamp(0.0, 1.0),
-                eta(r.elapsed_s, r.fraction)
-            );
-            let prefix = format!("  {}", b.prefix());
-            b.set_message(fitted(&prefix, &msg, width).into_owned());
+            b.set_message(line_text(
+                &format!("  {}", b.prefix()),
+                &format!("{:5.1}%", 100.0 * r.fraction.clamp(0.0, 1.0)),
+                "",
+                &format!("ETA {}", eta(r.elapsed_s, r.fraction)),
+                width,
+            ));
             b.set_position(position(r.fraction));
         }
     }
@@ -218,15 +241,26 @@ impl Board {
 mod tests {
     use super::*;
 
-    /// The text of a line is cut so that prefix, brackets, a bar of [`MIN_BAR`] columns and the
-    /// text fit the terminal, and left whole when it fits.
+    /// The status is cut so that prefix, brackets, a bar of [`MIN_BAR`] columns and the text
+    /// fit the terminal, the percentage, elapsed time and ETA kept whole; a text that fits is
+    /// left whole.
     #[test]
     fn a_long_status_is_cut_to_the_width() {
-        let msg = "42.0% 12/40 runs, 3 running, 1 failed elapsed 120s ETA 300s";
-        let cut = fitted("study", msg, 40);
-        let line = 5 + 4 + MIN_BAR + console::measure_text_width(&cut);
-        assert!(line < 40, "{line} columns: {cut}");
-        assert_eq!(line, 39, "{cut}");
-        assert_eq!(fitted("study", msg, 200), msg);
+        let status = "12/40 runs, 3 running, 1 failed";
+        let tail = "elapsed 120s ETA 300s";
+        let t = line_text("study", " 42.0%", status, tail, 60);
+        let line = 5 + 4 + MIN_BAR + console::measure_text_width(&t);
+        assert_eq!(line, 60, "{t}");
+        assert!(
+            t.starts_with(" 42.0% 12/40 runs") && t.ends_with("… elapsed 120s ETA 300s"),
+            "{t}"
+        );
+        assert_eq!(
+            line_text("study", " 42.0%", status, tail, 200),
+            format!(" 42.0% {status} {tail}")
+        );
+        // Narrower than the percentage and the times: cut at the end, still within the width.
+        let t = line_text("study", " 42.0%", status, tail, 30);
+        assert_eq!(5 + 4 + MIN_BAR + console::measure_text_width(&t), 30, "{t}");
     }
 }
