@@ -42,6 +42,26 @@ out=$(mktemp -d)
 cargo run --locked --quiet -- run configs/quickstart.toml --profile quick --out "$out/quick" --quiet
 .venv/bin/python tools/check_rrd.py "$out/quick" --trajectories
 
+echo "== profile heights at output.bin_width_d = 0.5 in the recordings of a local and a merged study"
+cat >"$out/bins.toml" <<EOF
+[study]
+name = "bins"
+scene = "$PWD/configs/paper/scenes/default.toml"
+seeds = 2
+set = ["protocol.transient_cycles=2", "protocol.average_cycles=4", "protocol.settle_max_s=0.3",
+       "output.bin_width_d=0.5", "output.bin_count=60"]
+
+[[axis]]
+key = "belt.frequency_hz"
+values = [20.0, 40.0]
+EOF
+cargo run --locked --quiet -- run "$out/bins.toml" --out "$out/bins" --quiet >/dev/null
+.venv/bin/python tools/check_bins.py "$out/bins" --width 0.5
+cargo run --locked --quiet -- run "$out/bins.toml" --out "$out/bins-shares" --share 0/2 --quiet >/dev/null
+cargo run --locked --quiet -- run --share 1/2 --resume "$out/bins-shares" --quiet >/dev/null
+cargo run --locked --quiet -- aggregate --quiet "$out/bins-shares" >/dev/null
+.venv/bin/python tools/check_bins.py "$out/bins-shares" --width 0.5
+
 echo "== live streaming (--connect) to a real Rerun server, which saves what it receives"
 port=$(.venv/bin/python -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 .venv/bin/rerun --bind 127.0.0.1 --port "$port" --save "$out/streamed.rrd" >"$out/server.log" 2>&1 &
