@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
+use beltsim_output::atomic::write_atomic;
 use beltsim_output::recorder::Recorder;
 use beltsim_study::Plan;
 
@@ -130,14 +131,14 @@ pub struct ScalingFigures {
 
 fn study_file(dir: &Path, runs: u32) -> Result<PathBuf> {
     let scene = dir.join("scene.toml");
-    std::fs::write(
+    write_atomic(
         &scene,
-        "[protocol]\ntransient_cycles = 30\naverage_cycles = 300\n",
+        b"[protocol]\ntransient_cycles = 30\naverage_cycles = 300\n",
     )?;
     let study = dir.join("scaling.toml");
-    std::fs::write(
+    write_atomic(
         &study,
-        format!("[study]\nname = \"scaling\"\nscene = \"scene.toml\"\nseeds = {runs}\n"),
+        format!("[study]\nname = \"scaling\"\nscene = \"scene.toml\"\nseeds = {runs}\n").as_bytes(),
     )?;
     Ok(study)
 }
@@ -150,13 +151,13 @@ pub fn scaling(quick: bool) -> Result<ScalingFigures> {
     let runs = if quick { 2 } else { 8 };
     let study = study_file(&dir, runs)?;
     let tiny = dir.join("tiny.toml");
-    std::fs::write(
-        dir.join("tiny-scene.toml"),
-        "[protocol]\nsettle_max_s = 0.001\ntransient_cycles = 1\naverage_cycles = 1\n",
+    write_atomic(
+        &dir.join("tiny-scene.toml"),
+        b"[protocol]\nsettle_max_s = 0.001\ntransient_cycles = 1\naverage_cycles = 1\n",
     )?;
-    std::fs::write(
+    write_atomic(
         &tiny,
-        "[study]\nname = \"tiny\"\nscene = \"tiny-scene.toml\"\nseeds = 1\n",
+        b"[study]\nname = \"tiny\"\nscene = \"tiny-scene.toml\"\nseeds = 1\n",
     )?;
     let run_study = |study: &Path, out: &Path, jobs: usize| -> Result<f64> {
         let t = Instant::now();
