@@ -24,7 +24,7 @@ mod schema;
 mod validate;
 
 pub use error::SceneError;
-pub use load::LoadedScene;
+pub use load::{error_location, LoadedScene};
 pub use overrides::apply_override;
 pub use schema::{
     BeltSpec, BoxSpec, ContactSpec, DampingUnits, DtName, DtSpec, GuardSpec, IntegratorSpec,

@@ -51,6 +51,18 @@ fn key_at(text: &str, offset: usize) -> String {
     }
 }
 
+/// Where a TOML error lies in `text`: the dotted key of the entry (empty where the file as a
+/// whole is at fault) and ` (line L, column C)` (empty where the error has no span).
+pub fn error_location(text: &str, e: &toml::de::Error) -> (String, String) {
+    match e.span() {
+        Some(s) => {
+            let (l, c) = line_col(text, s.start);
+            (key_at(text, s.start), format!(" (line {l}, column {c})"))
+        }
+        None => (String::new(), String::new()),
+    }
+}
+
 impl Scene {
     /// Read, override, deserialize and validate a scene file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScene, SceneError> {
@@ -71,13 +83,7 @@ impl Scene {
     /// Parse scene text (`file` names it in errors), apply `key=value` overrides, validate.
     pub fn from_str_with(text: &str, file: &str, overrides: &[String]) -> Result<Self, SceneError> {
         let mut tree: toml::Table = toml::from_str(text).map_err(|e| {
-            let (key, at) = match e.span() {
-                Some(s) => {
-                    let (l, c) = line_col(text, s.start);
-                    (key_at(text, s.start), format!(" (line {l}, column {c})"))
-                }
-                None => (String::new(), String::new()),
-            };
+            let (key, at) = error_location(text, &e);
             SceneError {
                 file: file.to_string(),
                 key,

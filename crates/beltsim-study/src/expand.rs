@@ -11,6 +11,15 @@ use crate::plan::{
 };
 use crate::schema::{Axis, StudyFile, Target};
 
+/// Most points a study may have (the product of its axes' lengths, and each axis's length).
+pub const MAX_POINTS: usize = 100_000;
+
+/// Most runs a study may have (points times seeds, or `max_seeds` of an adaptive study).
+pub const MAX_RUNS: u32 = 1_000_000;
+
+/// Most retries of a failed run.
+pub const MAX_RETRIES: u32 = 100;
+
 /// A study error, with the file and the key (like [`SceneError`]).
 pub type StudyError = SceneError;
 
@@ -102,11 +111,11 @@ fn axis_values(file: &Path, k: usize, a: &Axis) -> Result<Vec<toml::Value>, Stud
         ));
     }
     if let Some((first, last, n)) = a.linspace {
-        if n == 0 || !first.is_finite() || !last.is_finite() {
+        if n == 0 || n as usize > MAX_POINTS || !first.is_finite() || !last.is_finite() {
             return Err(err(
                 file,
                 &format!("{key}.linspace"),
-                "needs finite ends and a count >= 1".into(),
+                format!("needs finite ends and a count in 1..={MAX_POINTS}"),
             ));
         }
         let step = if n > 1 {
@@ -122,14 +131,15 @@ fn axis_values(file: &Path, k: usize, a: &Axis) -> Result<Vec<toml::Value>, Stud
         (Some(start), Some(stop), Some(step))
             if step > 0.0 && stop >= start && start.is_finite() && stop.is_finite() =>
         {
-            let n = ((stop - start) / step + 1e-9).floor() as u64 + 1;
-            if n > 100_000 {
+            let count = ((stop - start) / step + 1e-9).floor() + 1.0;
+            if count.is_nan() || count > MAX_POINTS as f64 {
                 return Err(err(
                     file,
                     &format!("{key}.step"),
-                    format!("{n} values is too many"),
+                    format!("{count:e} values is too many (at most {MAX_POINTS})"),
                 ));
             }
+            let n = count as u64;
             Ok((0..n)
                 .map(|i| toml::Value::Float(start + step * i as f64))
                 .collect())
@@ -164,8 +174,10 @@ impl Plan {
     pub fn load(path: &Path, profile: Option<&str>) -> Result<Plan, StudyError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| err(path, "", format!("cannot read the study file: {e}")))?;
-        let sf: StudyFile =
-            toml::from_str(&text).map_err(|e| err(path, "", e.message().trim().to_string()))?;
+        let sf: StudyFile = toml::from_str(&text).map_err(|e| {
+            let (key, at) = beltsim_scene::error_location(&text, &e);
+            err(path, &key, format!("{}{at}", e.message().trim()))
+        })?;
         let study_file = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
         let dir = study_file
             .parent()
@@ -195,8 +207,19 @@ impl Plan {
             base.extend(p.set.iter().cloned());
             seeds = p.seeds.unwrap_or(seeds);
         }
-        if seeds == 0 {
-            return Err(err(path, "study.seeds", "must be at least 1".into()));
+        if !(1..=MAX_RUNS).contains(&seeds) {
+            return Err(err(
+                path,
+                "study.seeds",
+                format!("must lie in 1..={MAX_RUNS}, got {seeds}"),
+            ));
+        }
+        if sf.study.retries > MAX_RETRIES {
+            return Err(err(
+                path,
+                "study.retries",
+                format!("must lie in 0..={MAX_RETRIES}, got {}", sf.study.retries),
+            ));
         }
         let target = match &sf.study.target {
             None => None,
@@ -223,7 +246,14 @@ impl Plan {
                         "give vx_sem_m_s or rho_sem_per_d2 (or drop the table for a fixed ensemble)".into(),
                     ));
                 }
-                let max = t.max_seeds.unwrap_or(8 * seeds);
+                let max = t.max_seeds.unwrap_or(seeds.saturating_mul(8).min(MAX_RUNS));
+                if max > MAX_RUNS {
+                    return Err(err(
+                        path,
+                        "study.target.max_seeds",
+                        format!("must be at most {MAX_RUNS}, got {max}"),
+                    ));
+                }
                 if max < seeds.max(2) {
                     return Err(err(
                         path,
@@ -260,9 +290,26 @@ impl Plan {
             .enumerate()
             .map(|(k, a)| axis_values(path, k, a))
             .collect::<Result<_, _>>()?;
-        let total: usize = values.iter().map(Vec::len).product();
-        if total > 100_000 {
-            return Err(err(path, "axis", format!("{total} points is too many")));
+        let total: usize = values
+            .iter()
+            .map(Vec::len)
+            .fold(1usize, usize::saturating_mul);
+        if total > MAX_POINTS {
+            return Err(err(
+                path,
+                "axis",
+                format!("{total} points is too many (at most {MAX_POINTS})"),
+            ));
+        }
+        let runs_total = total.saturating_mul(per_point as usize);
+        if runs_total > MAX_RUNS as usize {
+            return Err(err(
+                path,
+                "study.seeds",
+                format!(
+                    "{total} points x {per_point} seeds = {runs_total} runs is too many (at most {MAX_RUNS})"
+                ),
+            ));
         }
         let mut points = Vec::with_capacity(total);
         for index in 0..total {
