@@ -3,7 +3,6 @@
 //! studies at once, and foreign or malformed messages on a study's service.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use beltsim_output::results;
@@ -557,7 +556,11 @@ fn figure_studies_write_their_pictures() {
     ] {
         let bytes = std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert_eq!(&bytes[1..4], b"PNG", "{f} is not a PNG");
+        let svg = f.replace(".png", ".svg");
+        let text = std::fs::read_to_string(out.join(&svg)).unwrap_or_else(|e| panic!("{svg}: {e}"));
+        assert!(text.starts_with("<svg"), "{svg} is not an SVG");
     }
+    assert!(out.join("report.html").is_file(), "no report.html");
     let s = study(&dir, "panels", &[20.0, 40.0], 1, 2);
     let mut text = std::fs::read_to_string(&s).expect("read");
     text = text.replace(
