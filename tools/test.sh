@@ -33,7 +33,7 @@ chromium --version
 echo "== cargo test --workspace"
 cargo test --workspace --locked
 
-echo "== the study's Rerun recording, read back by the Rerun SDK (rerun-sdk 0.36.3)"
+echo "== the study's Rerun recordings and their blueprints, read back by the Rerun SDK (rerun-sdk 0.36.3)"
 if ! .venv/bin/python -c 'import rerun, sys; sys.exit(rerun.__version__ != "0.36.3")' 2>/dev/null; then
     python3 -m venv .venv
     .venv/bin/pip install --quiet --disable-pip-version-check rerun-sdk==0.36.3
@@ -61,6 +61,14 @@ cargo run --locked --quiet -- run "$out/bins.toml" --out "$out/bins-shares" --sh
 cargo run --locked --quiet -- run --share 1/2 --resume "$out/bins-shares" --quiet >/dev/null
 cargo run --locked --quiet -- aggregate --quiet "$out/bins-shares" >/dev/null
 .venv/bin/python tools/check_bins.py "$out/bins-shares" --width 0.5
+cargo run --locked --quiet -- convergence configs/quickstart.toml --quick --out "$out/conv" --quiet >/dev/null
+.venv/bin/python tools/check_rrd.py --convergence "$out/conv"
+if command -v chromium >/dev/null; then
+    echo "== the recording in the Rerun web viewer (headless Chromium, software WebGL)"
+    .venv/bin/python tools/rrd_screenshot.py "$out/quick/study.rrd" "$out/quick.png"
+else
+    echo "== no chromium: the web viewer screenshot (tools/rrd_screenshot.py) is not taken"
+fi
 
 echo "== live streaming (--connect) to a real Rerun server, which saves what it receives"
 port=$(.venv/bin/python -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')

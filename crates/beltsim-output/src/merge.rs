@@ -317,7 +317,7 @@ pub fn merge_partials(dir: &Path) -> Result<Merged> {
     study_figures(dir, &plan, &stats)?;
     // The recording: what a local study's aggregator logs by its end, from the records and the
     // merged statistics (the per-task live recordings stay in partials/).
-    let rec = Recorder::open(&dir.join("study.rrd"), &plan.name, None)?;
+    let rec = Recorder::open_study(&dir.join("study.rrd"), &plan, None)?;
     let done: Vec<u32> = out.runs.iter().map(|r| r.run).collect();
     for &r in &done {
         if let Some(record) = RunRecord::load(dir, &plan.runs[r as usize])? {
@@ -330,6 +330,7 @@ pub fn merge_partials(dir: &Path) -> Result<Merged> {
         &plan,
         dir,
         &done,
+        &failed,
         stats,
         &Recorder::study_counters(done.len(), failed.len(), &c),
     )?;
@@ -344,15 +345,14 @@ pub fn merge_partials(dir: &Path) -> Result<Merged> {
     })
 }
 
-/// A run's block diagnostics, as its worker published them (V_x, kinetic energy and largest
-/// overlap of each block, at the block's end on `sim_time`).
+/// A run's block diagnostics, as its worker published them (kinetic energy and largest overlap
+/// of each block, at the block's end on `sim_time`).
 fn log_blocks(rec: &Recorder, run: u32, r: &RunRecord) -> Result<()> {
     let period_s = r.output.steps_per_cycle as f64 * r.output.dt_s;
     for b in &r.output.blocks {
         rec.block(
             run,
             (b.first_cycle + b.cycles) as f64 * period_s,
-            b.vx_mean_m_s(),
             b.kinetic_sum / b.samples.max(1) as f64,
             b.max_overlap,
         )?;

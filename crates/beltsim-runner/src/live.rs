@@ -24,6 +24,9 @@ use crate::command::{Command, Heartbeat};
 /// microseconds, which would cap the aggregator far below the message rate it must sustain.
 const LOG_PERIOD: Duration = Duration::from_millis(100);
 
+/// Every run's state (one bar chart of all runs) goes to the recording at most this often.
+const RUNS_PERIOD: Duration = Duration::from_secs(2);
+
 /// The aggregator's live state (public for the throughput benchmark).
 #[derive(Debug)]
 pub struct Live {
@@ -43,6 +46,8 @@ pub struct Live {
     last_logged: Vec<Option<Instant>>,
     /// The recording's statistics of the finished runs.
     log: StudyLog,
+    /// When every run's state last went to the recording.
+    runs_logged: Option<Instant>,
     /// Runs heard from since [`Live::take_heartbeats`] was last called, with their latest
     /// message.
     heard: BTreeMap<u32, Heartbeat>,
@@ -66,6 +71,7 @@ impl Live {
             counters: Counters::default(),
             last_logged: vec![None; n],
             log: StudyLog::new(plan),
+            runs_logged: None,
             heard: BTreeMap::new(),
         }
     }
@@ -203,8 +209,17 @@ impl Live {
         std::mem::take(&mut self.heard).into_values().collect()
     }
 
-    /// Every run's state to the recording: fraction done, failed, retries.
-    pub(crate) fn log_runs(&self, rec: &Recorder) -> Result<()> {
+    /// Every run's state to the recording (fraction done, failed, retries), at most every
+    /// [`RUNS_PERIOD`].
+    pub(crate) fn log_runs(&mut self, rec: &Recorder) -> Result<()> {
+        if self.runs_logged.is_some_and(|t| t.elapsed() < RUNS_PERIOD) {
+            return Ok(());
+        }
+        self.runs_logged = Some(Instant::now());
+        self.write_runs(rec)
+    }
+
+    fn write_runs(&self, rec: &Recorder) -> Result<()> {
         let failed: Vec<bool> = (0..self.attempt.len() as u32)
             .map(|r| self.failed.contains(&r))
             .collect();
@@ -215,7 +230,7 @@ impl Live {
     /// and every run's final state.
     pub(crate) fn finish_log(&mut self, rec: &Recorder) -> Result<()> {
         self.log.finish(rec)?;
-        self.log_runs(rec)
+        self.write_runs(rec)
     }
 
     /// Runs done and failed so far.

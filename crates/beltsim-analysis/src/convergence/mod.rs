@@ -22,6 +22,7 @@ mod statistical;
 use std::path::PathBuf;
 
 use anyhow::{anyhow, Context};
+use beltsim_output::blueprint;
 use beltsim_output::recorder::Recorder;
 
 use crate::error::AnalysisResult;
@@ -61,6 +62,10 @@ pub fn run(args: &Args) -> AnalysisResult<()> {
         &format!("convergence-{name}"),
         None,
     )?;
+    rec.send_blueprint(&blueprint::convergence(
+        &report::CASES,
+        report::WALL_TIMELINE,
+    ))?;
 
     let s = Setup {
         model,

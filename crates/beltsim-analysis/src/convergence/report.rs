@@ -24,6 +24,13 @@ pub(super) struct Report<'a> {
     pub belt: &'a [WpRow],
 }
 
+/// The work-precision cases, as `convergence.rrd` names them (`work_precision/<case>/<scheme>`).
+pub(super) const CASES: [&str; 2] = ["collision", "belt-trajectory"];
+
+/// The timeline of the work-precision series: 100 log10 of the wall time in seconds, a sequence
+/// (a duration timeline cannot carry the negative logarithms).
+pub(super) const WALL_TIMELINE: &str = "log10_wall_s_x100";
+
 /// Write the work-precision tables and figures into `out` and log them to `rec`.
 pub(super) fn work_precision(
     out: &Path,
@@ -39,13 +46,13 @@ pub(super) fn work_precision(
             coll,
             "work_precision_collision.png",
             "isolated collision: restitution error against wall time per collision",
-            "collision",
+            CASES[0],
         ),
         (
             belt,
             "work_precision_belt.png",
             "belt scene: rms position error after 1/4 cycle against wall time",
-            "belt-trajectory",
+            CASES[1],
         ),
     ] {
         let curves: Vec<Curve> = schemes()
@@ -73,8 +80,8 @@ pub(super) fn work_precision(
         for r in rows.iter().filter(|r| r.case == which && r.outcome == "ok") {
             rec.point_series(
                 &format!("work_precision/{which}/{}", r.scheme),
-                "log10_wall_time",
-                log10(r.wall_s),
+                WALL_TIMELINE,
+                100.0 * log10(r.wall_s),
                 log10(r.error),
             )?;
         }
