@@ -1,5 +1,5 @@
 //! The study report in a real browser: a tiny study writes `report.html` at its end, `beltsim
-//! report` writes it again on demand, and headless Chromium (driven over the DevTools protocol
+//! report` writes it again on demand, with the failed runs and their reasons; headless Chromium (driven over the DevTools protocol
 //! by `tests/browser_check.py`) shows it without a console error, with every figure and
 //! picture at a non-zero size, and with the V_x table's numbers equal to `results.csv`.
 
@@ -56,13 +56,20 @@ fn same(shown: &str, csv: f64) -> bool {
 #[test]
 fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
     let dir = common::tmp("report", "study");
-    let s = common::study(&dir, "rpt", &[16.0, 40.0], 2, 2);
-    let text = std::fs::read_to_string(&s).expect("study");
-    let text = text.replace(
-        "\"output.bin_count=15\"",
-        "\"output.bin_count=15\", \"output.trajectory=true\"",
-    );
-    std::fs::write(&s, text).expect("study");
+    // Two points; every run of the second fails on its energy guard, at once (a guard's
+    // failure is not retried), and leaves its reason in runs/.
+    let s = dir.join("rpt.toml");
+    std::fs::write(
+        &s,
+        format!(
+            "[study]\nname = \"rpt\"\nscene = \"{}\"\nseeds = 2\nretries = 1\n\
+             set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles=2\", \
+             \"protocol.settle_max_s=0.3\", \"output.bin_count=15\", \"output.trajectory=true\"]\n\n\
+             [[axis]]\nkey = \"guards.energy_tolerance\"\nvalues = [0.05, 1e-9]\n",
+            root().join("configs/paper/scenes/default.toml").display()
+        ),
+    )
+    .expect("study");
     let out = dir.join("out");
     let o = beltsim()
         .arg("run")
@@ -88,6 +95,15 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
     for bad in ["http://", "https://", "<script", "src=\"file:", "<link"] {
         assert!(!page_only.contains(bad), "report.html refers to {bad}");
     }
+    // The failed runs, with the reason their notes give.
+    let failed = &html[html
+        .find("id=\"failed-runs\"")
+        .expect("a table of failed runs")..];
+    let failed = &failed[..failed.find("</table>").expect("table end")];
+    for run in ["<td>2</td>", "<td>3</td>"] {
+        assert!(failed.contains(run), "run {run} not listed as failed");
+    }
+    assert_eq!(failed.matches("energy balance does not close").count(), 2);
     // Provenance: the command line of the run, the version and the commit of the build.
     let inv: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("invocations.json")).expect("invocations.json"),
@@ -140,8 +156,17 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
         })
         .collect();
     want.sort();
-    // Two points: V_x, two profiles, a snapshot and a trajectory each.
-    assert_eq!(want.len(), 7, "{want:?}");
+    // V_x, two profiles, the first point's snapshot and trajectories.
+    assert_eq!(
+        want,
+        [
+            "profile_rho",
+            "profile_ux",
+            "snapshot_point_000",
+            "trajectory_point_000",
+            "vx"
+        ]
+    );
     let figs = page["figures"].as_array().expect("figures");
     let mut got: Vec<String> = figs
         .iter()
@@ -176,7 +201,8 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
     let rows = page["table"].as_array().expect("table");
     let csv = csv_vx(&out);
     assert_eq!(rows.len(), csv.len());
-    assert_eq!(rows.len(), 2);
+    // The point whose runs all failed has no V_x.
+    assert_eq!(rows.len(), 1);
     for (row, (point, mean, sem, within)) in rows.iter().zip(&csv) {
         let cell = |i: usize| row[i].as_str().expect("cell").to_string();
         assert_eq!(cell(0), *point);

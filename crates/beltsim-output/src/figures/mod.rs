@@ -163,7 +163,7 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
         let label = if label.is_empty() {
             String::new()
         } else {
-            format!(" {label}")
+            format!(", {label}")
         };
         if let Some(s) = rec.output.snapshots.last() {
             let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
@@ -199,7 +199,7 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
             plot::write_frame_png(
                 &dir.join(format!("snapshot_point_{:03}.png", p.index)),
                 &format!(
-                    "{}{label}: snapshot, cycle {}, seed {} (arrow {ARROW_D} ⟨d⟩ = {} m/s)",
+                    "{}{label}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
                     plan.name,
                     s.cycle,
                     rec.run.seed,
@@ -228,7 +228,7 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
             plot::write_frame_png(
                 &dir.join(format!("trajectory_point_{:03}.png", p.index)),
                 &format!(
-                    "{}{label}: trajectories over one cycle, every {} steps, seed {}",
+                    "{}{label}\ntrajectories over one cycle, every {} steps, seed {}",
                     plan.name, t.every_steps, rec.run.seed
                 ),
                 &frame,

@@ -67,31 +67,53 @@ fn segments(c: &Curve) -> Vec<Vec<(f64, f64)>> {
     out
 }
 
-/// The corner of the data box with the fewest points near it (in a 40% x 40% window), for
-/// the legend.
-fn emptiest_corner(curves: &[Curve], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+/// Where the legend goes: the corner of the data box whose legend-sized window holds the
+/// fewest points; when every corner holds some, the top of the y range is raised so that the
+/// legend sits above the data. Returns the corner and the (possibly raised) top of y.
+fn legend_place(curves: &[Curve], x: (f64, f64), y: (f64, f64)) -> (SeriesLabelPosition, f64) {
+    let labels: Vec<&str> = curves
+        .iter()
+        .map(|c| c.label.as_str())
+        .filter(|l| !l.is_empty())
+        .collect();
+    // The legend's size as a fraction of the plotting area (about 830 x 510 px): rows of
+    // 26 px, text of about 0.6 em per character at 18 px, the sample line and margins.
+    let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    let fw = ((chars as f64 * 10.8 + 70.0) / 830.0).min(1.0);
+    let fh = ((labels.len() as f64 * 26.0 + 24.0) / 510.0).min(0.9);
     let corners = [
-        (SeriesLabelPosition::UpperLeft, 0.0, 1.0),
         (SeriesLabelPosition::UpperRight, 1.0, 1.0),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0),
         (SeriesLabelPosition::LowerRight, 1.0, 0.0),
         (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
     ];
-    let mut best = (usize::MAX, SeriesLabelPosition::UpperLeft);
+    let pts: Vec<(f64, f64)> = curves
+        .iter()
+        .flat_map(points)
+        .flat_map(|(px, py, e)| [(px, py), (px, py - e), (px, py + e)])
+        .map(|(px, py)| ((px - x.0) / (x.1 - x.0), (py - y.0) / (y.1 - y.0)))
+        .collect();
+    let inside = |cx: f64, cy: f64| {
+        pts.iter()
+            .filter(|(u, v)| (u - cx).abs() < fw + 0.02 && (v - cy).abs() < fh + 0.02)
+            .count()
+    };
+    let mut best = (usize::MAX, SeriesLabelPosition::UpperRight);
     for (pos, cx, cy) in corners {
-        let n = curves
-            .iter()
-            .flat_map(points)
-            .filter(|(px, py, _)| {
-                let u = (px - x.0) / (x.1 - x.0);
-                let v = (py - y.0) / (y.1 - y.0);
-                (u - cx).abs() < 0.45 && (v - cy).abs() < 0.45
-            })
-            .count();
+        let n = inside(cx, cy);
         if n < best.0 {
             best = (n, pos);
         }
     }
-    best.1
+    if best.0 == 0 {
+        return (best.1, y.1);
+    }
+    let upper = if inside(1.0, 1.0) <= inside(0.0, 1.0) {
+        SeriesLabelPosition::UpperRight
+    } else {
+        SeriesLabelPosition::UpperLeft
+    };
+    (upper, y.0 + (y.1 - y.0) / (1.0 - fh - 0.03))
 }
 
 /// Tick label: up to four significant digits, no trailing zeros, a true minus sign.
@@ -130,6 +152,8 @@ pub(super) fn draw<DB: DrawingBackend>(
             .flat_map(points)
             .flat_map(|(_, y, e)| [y - e, y + e]),
     );
+    let (legend_pos, y_top) = legend_place(curves, x, y);
+    let y = (y.0, y_top);
     let mut chart = ChartBuilder::on(root)
         .caption(title, style::text(style::TITLE_PX))
         .margin(18)
@@ -218,7 +242,7 @@ pub(super) fn draw<DB: DrawingBackend>(
     if labelled > 0 {
         chart
             .configure_series_labels()
-            .position(emptiest_corner(curves, x, y))
+            .position(legend_pos)
             .label_font(style::text(style::TICK_PX))
             .background_style(WHITE.mix(0.9))
             .border_style(RGBColor(160, 160, 160))

@@ -19,7 +19,9 @@ const CELL_MIN_PX: f64 = 160.0;
 /// Space around the cell (px): left (z ticks and description), right, top (title), bottom.
 const LEFT: u32 = 100;
 const RIGHT: u32 = 24;
-const TOP: u32 = 54;
+const TOP: u32 = 16;
+/// Height of one title line (px).
+const TITLE_LINE: u32 = 30;
 const BOTTOM: u32 = 70;
 /// Width of the colour bar's strip (px), when the frame has discs.
 const BAR: u32 = 130;
@@ -39,7 +41,7 @@ pub(super) struct Layout {
 
 /// The layout of `frame`: x spans `[0, L)`, z the discs, paths and belt with a margin of half a
 /// `<d>`, and the canvas is sized so that one `<d>` is as long on both axes.
-pub(super) fn layout(frame: &Frame) -> Layout {
+pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
     let l = if frame.width_d.is_finite() && frame.width_d > 0.0 {
         frame.width_d
     } else {
@@ -49,6 +51,7 @@ pub(super) fn layout(frame: &Frame) -> Layout {
         .discs
         .iter()
         .flat_map(|d| [d[1] - d[2], d[1] + d[2]])
+        .chain(frame.arrows.iter().map(|a| a[1] + a[3]))
         .chain(frame.paths.iter().flatten().map(|p| p.1))
         .chain(frame.belt_z_d);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -63,8 +66,8 @@ pub(super) fn layout(frame: &Frame) -> Layout {
     let below = frame
         .belt_z_d
         .filter(|b| b.is_finite())
-        .map_or(lo, |b| b - 1.0);
-    let z = (lo.min(below) - 0.5, hi + 0.5);
+        .map_or(lo, |b| b - 0.5);
+    let z = (lo.min(below) - 0.3, hi + 0.3);
     let mut w = CELL_PX;
     let mut h = w * (z.1 - z.0) / l;
     if h > CELL_MAX_PX {
@@ -77,12 +80,18 @@ pub(super) fn layout(frame: &Frame) -> Layout {
     Layout {
         l,
         z,
-        size: (width, TOP + h.round() as u32 + BOTTOM),
+        size: (width, top(title) + h.round() as u32 + BOTTOM),
         bar,
     }
 }
 
-/// Draw `frame` on `root`, laid out by `lay`.
+/// Space above the cell: a line per line of the title.
+fn top(title: &str) -> u32 {
+    TOP + TITLE_LINE * title.lines().count().max(1) as u32
+}
+
+/// Draw `frame` on `root`, laid out by `lay`, under `title` (one line per `\n`-separated
+/// line, each set smaller where it is wider than the canvas).
 pub(super) fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     lay: &Layout,
@@ -97,11 +106,31 @@ pub(super) fn draw<DB: DrawingBackend>(
         (root.clone(), None)
     };
     let l = lay.l;
+    let width = main.dim_in_pixel().0;
+    let room = f64::from(width.saturating_sub(24));
+    for (i, line) in title.lines().enumerate() {
+        let (tw, _) = root
+            .estimate_text_size(line, &style::text(style::TITLE_PX))
+            .map_err(backend)?;
+        let px = if f64::from(tw) > room {
+            (style::TITLE_PX * room / f64::from(tw)).max(style::TICK_PX - 6.0)
+        } else {
+            style::TITLE_PX
+        };
+        main.draw(&Text::new(
+            line.to_string(),
+            (
+                (width / 2) as i32,
+                (TOP / 2 + TITLE_LINE * i as u32 + 6) as i32,
+            ),
+            style::text(px).pos(Pos::new(HPos::Center, VPos::Top)),
+        ))
+        .map_err(backend)?;
+    }
     let mut chart = ChartBuilder::on(&main)
-        .caption(title, style::text(style::TITLE_PX))
         .margin_right(RIGHT)
         .margin_left(12)
-        .margin_top(10)
+        .margin_top(top(title))
         .x_label_area_size(BOTTOM - 10)
         .y_label_area_size(LEFT)
         .build_cartesian_2d(0.0..l, lay.z.0..lay.z.1)
@@ -194,7 +223,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         chart
             .draw_series([Text::new(
                 "belt",
-                (0.01 * l, b - 0.15),
+                (0.01 * l, b - 0.08),
                 style::text(style::TICK_PX)
                     .color(&RGBColor(90, 90, 90))
                     .pos(Pos::new(HPos::Left, VPos::Top)),

@@ -79,11 +79,12 @@ pub struct Frame {
     pub belt_z_d: Option<f64>,
 }
 
-/// Draw `frame` with equal scales on both axes, on a canvas of the cell's aspect, and write
+/// Draw `frame` with equal scales on both axes, on a canvas of the cell's aspect, under
+/// `title` (a line per `\n`-separated line), and write
 /// `path` (PNG) and its `.svg` sibling.
 pub fn write_frame_png(path: &Path, title: &str, frame: &Frame) -> Result<()> {
     style::ensure_font()?;
-    let lay = frame::layout(frame);
+    let lay = frame::layout(frame, title);
     let (w, h) = lay.size;
     let mut px = vec![255u8; (w as usize) * (h as usize) * 3];
     {

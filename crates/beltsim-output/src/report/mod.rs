@@ -20,7 +20,7 @@ use self::html::{esc, figure, num, pairs, table};
 use self::invocation::Invocation;
 use crate::atomic::write_atomic;
 use crate::figures::short_label;
-use crate::record::failure_path;
+use crate::record::{failure_path, record_path};
 use crate::results::{self, Results};
 
 /// File name of the report in a study's folder.
@@ -62,7 +62,7 @@ const STYLE: &str = "body{font-family:'DejaVu Sans',sans-serif;max-width:1180px;
 padding:0 1em;color:#222;line-height:1.4}h1{font-size:1.6em}h2{font-size:1.25em;margin-top:1.6em;\
 border-bottom:1px solid #ccc}table{border-collapse:collapse;margin:.5em 0;font-size:.9em}\
 th,td{border:1px solid #ccc;padding:2px 8px;vertical-align:top}td{text-align:right}\
-table.pairs td,td.text{text-align:left}th{background:#f3f3f3}pre{background:#f7f7f7;\
+table.pairs td,td code,td .text{text-align:left}td code,td .text{display:block}th{background:#f3f3f3}pre{background:#f7f7f7;\
 padding:.6em;overflow-x:auto;font-size:.85em}figure{margin:1em 0}figure svg,figure img\
 {display:block;max-width:100%;height:auto}figcaption{font-size:.85em;color:#555}\
 .ok{color:#060}.bad{color:#a00}";
@@ -198,7 +198,7 @@ fn scene(plan: &Plan) -> String {
         Ok(text) => {
             let _ = writeln!(
                 s,
-                "<details open><summary>{}</summary><pre id=\"scene-text\">{}</pre></details>",
+                "<details><summary>the scene file, {}</summary><pre id=\"scene-text\">{}</pre></details>",
                 esc(&plan.scene_file.display().to_string()),
                 esc(&text)
             );
@@ -357,6 +357,19 @@ fn figures(dir: &Path, plan: &Plan) -> Result<String> {
     Ok(s)
 }
 
+/// The notes a run left in `runs/`: why it failed (`run-NNNNN.failed.txt`) and its earlier
+/// attempts (`run-NNNNN.attempts.txt`, written by the coordinator), as HTML; `None` for none.
+fn notes(dir: &Path, run: u32) -> Option<String> {
+    let attempts = record_path(dir, run).with_extension("attempts.txt");
+    let text: Vec<String> = [failure_path(dir, run), attempts]
+        .iter()
+        .filter_map(|p| std::fs::read_to_string(p).ok())
+        .map(|t| t.trim().to_string())
+        .filter(|t| !t.is_empty())
+        .collect();
+    (!text.is_empty()).then(|| format!("<pre class=\"text\">{}</pre>", esc(&text.join("\n"))))
+}
+
 /// Failed, retried and missing runs with their reasons, and every run's figures.
 fn runs(dir: &Path, res: &Results) -> String {
     let mut s = String::from("<h2 id=\"runs\">Runs</h2>\n");
@@ -374,12 +387,8 @@ fn runs(dir: &Path, res: &Results) -> String {
             .failed_runs
             .iter()
             .map(|&id| {
-                let note = std::fs::read_to_string(failure_path(dir, id))
-                    .unwrap_or_else(|_| "(no note left in runs/)".into());
-                vec![
-                    id.to_string(),
-                    format!("<pre class=\"text\">{}</pre>", esc(note.trim())),
-                ]
+                let note = notes(dir, id).unwrap_or_else(|| "(no note left in runs/)".into());
+                vec![id.to_string(), note]
             })
             .collect();
         s += &table("failed-runs", &["run", "reason"], &rows);
@@ -388,15 +397,16 @@ fn runs(dir: &Path, res: &Results) -> String {
         let rows: Vec<Vec<String>> = retried
             .iter()
             .map(|r| {
-                let note = std::fs::read_to_string(failure_path(dir, r.run))
-                    .map(|t| format!("<pre class=\"text\">{}</pre>", esc(t.trim())))
-                    .unwrap_or_default();
-                vec![r.run.to_string(), r.attempt.to_string(), note]
+                vec![
+                    r.run.to_string(),
+                    r.attempt.to_string(),
+                    notes(dir, r.run).unwrap_or_default(),
+                ]
             })
             .collect();
         s += &table(
             "retried-runs",
-            &["run", "attempts before success", "last failure"],
+            &["run", "attempts before success", "earlier attempts"],
             &rows,
         );
     }
