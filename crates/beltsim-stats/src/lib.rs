@@ -5,9 +5,15 @@
 //!   partial aggregates combine into the whole;
 //! - [`blocking`]: the Flyvbjerg-Petersen blocking analysis, which finds the standard error of
 //!   the mean of a correlated series and its correlation time;
-//! - [`median`] of the finite values of a sample.
+//! - [`median`] of the finite values of a sample;
+//! - [`control`]: control variates, the mean of runs adjusted by a quantity of known
+//!   expectation, with an honest standard error for few runs.
 
 #![forbid(unsafe_code)]
+
+pub mod control;
+
+pub use control::{Adjusted, CoRunning};
 
 use serde::{Deserialize, Serialize};
 
