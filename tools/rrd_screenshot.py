@@ -189,20 +189,29 @@ def main():
             colours = len(img.resize((width // 4, height // 4)).getcolors(1 << 20) or [])
             return png, colours
 
+        def click(x, y):
+            # Each event a few frames apart: the viewer (egui) reads input once per frame, and
+            # a frame takes a while in software WebGL.
+            for kind in ("mouseMoved", "mousePressed", "mouseReleased"):
+                extra = {"button": "left", "clickCount": 1} if kind != "mouseMoved" else {}
+                cdp.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, **extra)
+                time.sleep(1.0)
+
         start, last = time.time(), None
+        clicked, before, tries = None, None, 0
         while time.time() - start < timeout:
             time.sleep(3)
             png, colours = shot()
             # The loading screen has a handful of colours; the viewer with plots has hundreds.
             if colours > 200 and last is not None and png == last and time.time() - start > 15:
+                if clicked is not None and png == before and tries < 3:
+                    tries += 1  # the click changed nothing (the viewer was busy): again
+                    click(*clicked)
+                    last = None
+                    continue
                 if clicks:
-                    x, y = clicks.pop(0)
-                    cdp.call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y)
-                    time.sleep(0.5)
-                    for kind in ("mousePressed", "mouseReleased"):
-                        cdp.call("Input.dispatchMouseEvent", type=kind, x=x, y=y,
-                                 button="left", clickCount=1)
-                        time.sleep(0.1)
+                    clicked, before, tries = clicks.pop(0), png, 0
+                    click(*clicked)
                     last = None
                     continue
                 out.write_bytes(png)

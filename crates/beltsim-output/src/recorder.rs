@@ -502,18 +502,34 @@ impl Recorder {
         self.belt(format!("{base}/belt"), width_m / d, s.belt_z_m / d)
     }
 
-    /// Point `p`'s cycle of trajectories (`<d>`), static, over the belt at rest.
+    /// Point `p`'s cycle of trajectories (`<d>`), static, over the belt at rest: wrapped into
+    /// the periodic cell of width `width_m`, a path split where it crosses the cell's side.
     pub fn trajectory(&self, point: u32, t: &Trajectory, d: f64, width_m: f64) -> Result<()> {
         let discs = t.x_m.first().map_or(0, Vec::len);
-        let strips: Vec<Vec<[f32; 2]>> = (0..discs)
-            .map(|k| {
-                t.x_m
-                    .iter()
-                    .zip(&t.z_m)
-                    .map(|(x, z)| [(x[k] / d) as f32, (-z[k] / d) as f32])
-                    .collect()
-            })
-            .collect();
+        let width_d = width_m / d;
+        let mut strips: Vec<Vec<[f32; 2]>> = Vec::new();
+        for k in 0..discs {
+            let mut strip: Vec<[f32; 2]> = Vec::new();
+            let mut last: Option<f64> = None;
+            for (x, z) in t.x_m.iter().zip(&t.z_m) {
+                let (Some(&x), Some(&z)) = (x.get(k), z.get(k)) else {
+                    continue;
+                };
+                let xw = if width_d > 0.0 {
+                    (x / d).rem_euclid(width_d)
+                } else {
+                    x / d
+                };
+                if last.is_some_and(|l| (xw - l).abs() > 0.5 * width_d) && !strip.is_empty() {
+                    strips.push(std::mem::take(&mut strip));
+                }
+                strip.push([xw as f32, (-z / d) as f32]);
+                last = Some(xw);
+            }
+            if !strip.is_empty() {
+                strips.push(strip);
+            }
+        }
         let base = blueprint::trajectories(point);
         self.rec
             .log_static(
