@@ -198,7 +198,8 @@ def main():
     if not vx:
         fail("results.csv has no vx rows")
     axis = [k for k in rows[0].keys() if k not in
-            ("point", "observable", "z_d", "mean", "sem", "sem_within", "n", "samples")]
+            ("point", "observable", "z_d", "mean", "sem", "mean_cv", "sem_cv",
+                 "sem_within", "n", "samples")]
 
     reader = RrdReader(str(rrd))
     chunks = list(reader.stream().to_chunks())

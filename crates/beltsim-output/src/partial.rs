@@ -26,9 +26,10 @@ use crate::envelope;
 use crate::point_stats::{Contribution, PointStats};
 use crate::results::{self, Results};
 
-/// Format version of the partial aggregates (3: sealed with a checksum of the payload,
-/// [`crate::envelope`]; 2: the runs covered are those of the contributions).
-pub const PARTIAL_VERSION: u32 = 3;
+/// Format version of the partial aggregates (4: the runs' size draws and the co-moments of
+/// the adjusted means; 3: sealed with a checksum of the payload, [`crate::envelope`]; 2: the
+/// runs covered are those of the contributions).
+pub const PARTIAL_VERSION: u32 = 4;
 
 /// Folder of the partial aggregates and the per-task recordings, in a study's output folder.
 pub const PARTIALS_DIR: &str = "partials";

@@ -1,10 +1,13 @@
 //! Ensemble statistics of one point of a study, mergeable: what each run contributes
-//! ([`Contribution`]) and their running sums ([`PointStats`]).
+//! ([`Contribution`]) and their running sums ([`PointStats`]): the plain means across seeds,
+//! and beside them the co-moments with each run's size draw, from which the control-variate
+//! (size-adjusted) means and their errors come ([`beltsim_stats::control`]).
 
-use beltsim_stats::Running;
+use beltsim_stats::{Adjusted, CoRunning, Running};
 use serde::{Deserialize, Serialize};
 
 use crate::record::RunRecord;
+use crate::run_metrics::SizeDraw;
 
 /// Ensemble statistics of one point, mergeable.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -21,6 +24,15 @@ pub struct PointStats {
     pub ux: Vec<Running>,
     /// Runs included.
     pub run_ids: Vec<u32>,
+    /// Expectation of the runs' realized mean diameter under the size law (`<d>`; the same for
+    /// every run of a point).
+    pub size_expected_d: f64,
+    /// (realized mean diameter, V_x) of each run.
+    pub vx_cv: CoRunning,
+    /// (realized mean diameter, rho) per bin.
+    pub rho_cv: Vec<CoRunning>,
+    /// (realized mean diameter, u_x) per bin, over the seeds that saw the bin.
+    pub ux_cv: Vec<CoRunning>,
 }
 
 /// What one run adds to its point's statistics: the figures [`PointStats::add`] takes from its
@@ -42,6 +54,8 @@ pub struct Contribution {
     pub rho: Vec<f64>,
     /// u_x per bin (m/s); `None` where no disc was seen.
     pub ux: Vec<Option<f64>>,
+    /// Its size draw: realized mean diameter and its expectation (`<d>`).
+    pub size: SizeDraw,
 }
 
 impl Contribution {
@@ -55,6 +69,7 @@ impl Contribution {
             samples: r.samples(),
             rho: r.rho(),
             ux: r.ux(),
+            size: r.size,
         }
     }
 }
@@ -68,6 +83,9 @@ impl PointStats {
     /// Add one run's contribution (the same arithmetic as [`PointStats::add`] of its record).
     pub fn add_contribution(&mut self, c: &Contribution) {
         self.vx.push(c.vx);
+        let x = c.size.mean_d;
+        self.size_expected_d = c.size.expected_d;
+        self.vx_cv.push(x, c.vx);
         let w = c.vx_sem_within;
         if w.is_finite() {
             self.vx_within_var_sum += w * w;
@@ -78,13 +96,17 @@ impl PointStats {
         if self.rho.len() < rho.len() {
             self.rho.resize(rho.len(), Running::default());
             self.ux.resize(rho.len(), Running::default());
+            self.rho_cv.resize(rho.len(), CoRunning::default());
+            self.ux_cv.resize(rho.len(), CoRunning::default());
         }
         for (k, v) in rho.iter().enumerate() {
             self.rho[k].push(*v);
+            self.rho_cv[k].push(x, *v);
         }
         for (k, v) in ux.iter().enumerate() {
             if let Some(v) = v {
                 self.ux[k].push(*v);
+                self.ux_cv[k].push(x, *v);
             }
         }
         self.run_ids.push(c.run);
@@ -94,6 +116,7 @@ impl PointStats {
     pub fn merge(&self, o: &PointStats) -> PointStats {
         let bins = self.rho.len().max(o.rho.len());
         let get = |v: &Vec<Running>, k: usize| v.get(k).copied().unwrap_or_default();
+        let co = |v: &Vec<CoRunning>, k: usize| v.get(k).copied().unwrap_or_default();
         let mut ids = self.run_ids.clone();
         ids.extend(&o.run_ids);
         ids.sort_unstable();
@@ -108,7 +131,41 @@ impl PointStats {
                 .map(|k| get(&self.ux, k).merge(&get(&o.ux, k)))
                 .collect(),
             run_ids: ids,
+            size_expected_d: if self.vx.n > 0 {
+                self.size_expected_d
+            } else {
+                o.size_expected_d
+            },
+            vx_cv: self.vx_cv.merge(&o.vx_cv),
+            rho_cv: (0..bins)
+                .map(|k| co(&self.rho_cv, k).merge(&co(&o.rho_cv, k)))
+                .collect(),
+            ux_cv: (0..bins)
+                .map(|k| co(&self.ux_cv, k).merge(&co(&o.ux_cv, k)))
+                .collect(),
         }
+    }
+
+    /// The size-adjusted (control-variate) mean of V_x and its standard error; `None` for
+    /// fewer than three seeds or seeds of one size draw.
+    pub fn vx_adjusted(&self) -> Option<Adjusted> {
+        self.vx_cv.adjusted(self.size_expected_d)
+    }
+
+    /// The size-adjusted mean of rho in bin `k`.
+    pub fn rho_adjusted(&self, k: usize) -> Option<Adjusted> {
+        self.rho_cv.get(k)?.adjusted(self.size_expected_d)
+    }
+
+    /// The size-adjusted mean of u_x in bin `k`.
+    pub fn ux_adjusted(&self, k: usize) -> Option<Adjusted> {
+        self.ux_cv.get(k)?.adjusted(self.size_expected_d)
+    }
+
+    /// The standard error an adaptive study stops on: the size-adjusted one where it exists
+    /// (three seeds and more), the plain one otherwise.
+    pub fn vx_sem_best(&self) -> f64 {
+        self.vx_adjusted().map_or(self.vx_sem(), |a| a.sem)
     }
 
     /// Standard error of the mean V_x across seeds (NaN for one seed).

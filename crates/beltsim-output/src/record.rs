@@ -15,11 +15,12 @@ use beltsim_study::RunSpec;
 
 use crate::atomic::write_atomic;
 use crate::envelope;
-use crate::run_metrics::{self, ProfileScale};
+use crate::run_metrics::{self, ProfileScale, SizeDraw};
 
-/// Format version of the run records: 3 since a record is sealed with a checksum of its
-/// payload ([`crate::envelope`]); 2 added the energy ledger's largest kinetic energy.
-pub const RECORD_VERSION: u32 = 3;
+/// Format version of the run records: 4 since a record holds its size draw (the control
+/// variate); 3 sealed it with a checksum of its payload ([`crate::envelope`]); 2 added the
+/// energy ledger's largest kinetic energy.
+pub const RECORD_VERSION: u32 = 4;
 
 /// What a worker persists.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -40,6 +41,9 @@ pub struct RunRecord {
     pub width_m: f64,
     /// Mean diameter (m).
     pub mean_diameter_m: f64,
+    /// The packing's size draw, known before the run (the control variate of the study's
+    /// adjusted means).
+    pub size: SizeDraw,
 }
 
 /// Path of run `id`'s record in `dir`.
@@ -147,7 +151,7 @@ mod version_tests {
         std::fs::write(&path, bytes).expect("write");
         let e = RunRecord::load(&dir, &run).expect_err("old record");
         assert!(
-            format!("{e:#}").contains("format version 1; this beltsim reads version 3"),
+            format!("{e:#}").contains("format version 1; this beltsim reads version 4"),
             "{e:#}"
         );
         let _ = std::fs::remove_dir_all(&dir);

@@ -31,6 +31,14 @@ pub struct Row {
     /// Standard error of the mean across seeds (NaN for one seed).
     #[serde(deserialize_with = "nan_if_null")]
     pub sem: f64,
+    /// The size-adjusted mean: the ensemble mean corrected by each seed's realized mean
+    /// diameter, whose expectation is known (control variate; `None` for fewer than 3 seeds).
+    #[serde(default)]
+    pub mean_cv: Option<f64>,
+    /// Its standard error, with the fit's uncertainty, widened so that `mean_cv ± sem_cv` is a
+    /// 68.27% interval also for few seeds.
+    #[serde(default)]
+    pub sem_cv: Option<f64>,
     /// Standard error from the runs' own time averages (V_x only).
     pub sem_within: Option<f64>,
     /// Seeds behind the figure.
@@ -168,6 +176,8 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
             z_d: None,
             mean: s.vx.mean,
             sem: s.vx_sem(),
+            mean_cv: s.vx_adjusted().map(|a| a.mean),
+            sem_cv: s.vx_adjusted().map(|a| a.sem),
             sem_within: Some(s.vx_sem_within()),
             n: s.vx.n,
             samples: Some(s.samples),
@@ -177,6 +187,11 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
                 if r.n == 0 {
                     continue;
                 }
+                let adjusted = if name == "rho" {
+                    s.rho_adjusted(k)
+                } else {
+                    s.ux_adjusted(k)
+                };
                 out.push(Row {
                     point: p.index,
                     params: params.clone(),
@@ -184,6 +199,8 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
                     z_d: Some(plan.bin_centre_d(k)),
                     mean: r.mean,
                     sem: r.sem(),
+                    mean_cv: adjusted.map(|a| a.mean),
+                    sem_cv: adjusted.map(|a| a.sem),
                     sem_within: None,
                     n: r.n,
                     samples: None,
@@ -217,6 +234,8 @@ struct CsvRow<'a>(
     #[serde(serialize_with = "tabular::sci9")] f64,
     #[serde(serialize_with = "tabular::sci9")] f64,
     #[serde(serialize_with = "tabular::sci9_opt")] Option<f64>,
+    #[serde(serialize_with = "tabular::sci9_opt")] Option<f64>,
+    #[serde(serialize_with = "tabular::sci9_opt")] Option<f64>,
     u64,
     Option<u64>,
 );
@@ -232,6 +251,8 @@ pub fn csv_bytes(plan: &Plan, results: &Results) -> Result<Vec<u8>> {
             "z_d",
             "mean",
             "sem",
+            "mean_cv",
+            "sem_cv",
             "sem_within",
             "n",
             "samples",
@@ -248,6 +269,8 @@ pub fn csv_bytes(plan: &Plan, results: &Results) -> Result<Vec<u8>> {
                 r.z_d,
                 r.mean,
                 r.sem,
+                r.mean_cv,
+                r.sem_cv,
                 r.sem_within,
                 r.n,
                 r.samples,

@@ -2,8 +2,9 @@
 //! records and statistics, and the convergence analysis. One home for how profile counts become
 //! densities in `1/<d>^2` and where the bins' centres lie.
 
-use beltsim_physics::{Block, Model, Protocol, RunOutput};
+use beltsim_physics::{Block, Model, Protocol, RunOutput, Simulation};
 use beltsim_stats::blocking;
+use serde::{Deserialize, Serialize};
 
 /// How a run's profile counts become densities: the periodic width, the bin width and the mean
 /// diameter, all in metres.
@@ -60,4 +61,29 @@ pub fn averaged_vx(out: &RunOutput) -> &[f64] {
 /// NaN when the series is too short).
 pub fn vx_sem_within(out: &RunOutput) -> f64 {
     blocking(averaged_vx(out)).map_or(f64::NAN, |b| b.sem)
+}
+
+/// A run's size draw, known before it starts: the realized mean diameter of its packing and that
+/// mean's exact expectation under the size law (uniform in `[d_min, d_max]`), both in `<d>`.
+/// The control variate of a study's adjusted means ([`beltsim_stats::control`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SizeDraw {
+    /// Mean diameter of the run's discs (`<d>`).
+    pub mean_d: f64,
+    /// Its expectation, `(d_min + d_max) / 2` (`<d>`).
+    pub expected_d: f64,
+}
+
+impl SizeDraw {
+    /// The draw of a simulation as set up (before it runs).
+    pub fn of(sim: &Simulation) -> Self {
+        let m = sim.model();
+        let d = m.mean_diameter_m;
+        let discs = sim.discs();
+        let sum: f64 = discs.iter().map(|x| x.diameter_m / d).sum();
+        Self {
+            mean_d: sum / discs.len().max(1) as f64,
+            expected_d: 0.5 * (m.diameter_min_m + m.diameter_max_m) / d,
+        }
+    }
 }

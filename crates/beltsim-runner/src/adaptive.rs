@@ -25,7 +25,8 @@ pub struct AdaptivePoint {
     pub runs_done: u32,
     /// V_x mean and its standard error across seeds (m/s).
     pub vx_m_s: f64,
-    /// Standard error of V_x (m/s).
+    /// Standard error of V_x (m/s): the size-adjusted one from three seeds on (what the
+    /// target is checked against), the plain one below.
     pub vx_sem_m_s: f64,
     /// Largest standard error of rho over the bins (1/`<d>`^2).
     pub rho_sem_max_per_d2: f64,
@@ -119,7 +120,10 @@ impl Adaptive {
         let Some(t) = &plan.target else {
             return true;
         };
-        let vx_ok = t.vx_sem_m_s.is_none_or(|v| s.vx.n >= 2 && s.vx_sem() <= v);
+        // The size-adjusted error where it exists (3 seeds and more), the plain one before.
+        let vx_ok = t
+            .vx_sem_m_s
+            .is_none_or(|v| s.vx.n >= 2 && s.vx_sem_best() <= v);
         let rho_ok = t
             .rho_sem_per_d2
             .is_none_or(|v| s.vx.n >= 2 && Self::rho_sem_max(s) <= v);
@@ -199,7 +203,7 @@ impl Adaptive {
                 seeds: self.goal[p],
                 runs_done: s.vx.n as u32,
                 vx_m_s: s.vx.mean,
-                vx_sem_m_s: s.vx_sem(),
+                vx_sem_m_s: s.vx_sem_best(),
                 rho_sem_max_per_d2: Self::rho_sem_max(&s),
                 met: Self::met(plan, &s),
                 reason: self.reason[p].clone().unwrap_or_else(|| {

@@ -14,6 +14,7 @@ use beltsim_telemetry::{Header, Sender, KIND_BLOCK, KIND_FAILED, KIND_FINAL, KIN
 
 use beltsim_output::atomic::write_atomic;
 use beltsim_output::record::{failure_path, RunRecord, RECORD_VERSION};
+use beltsim_output::run_metrics::SizeDraw;
 use beltsim_study::load_plan;
 
 /// Exit code of a run stopped by a guard (deterministic: retrying gives the same result).
@@ -53,6 +54,7 @@ pub fn run(args: &WorkerArgs) -> Result<i32> {
     let bins = protocol.recording.bin_count;
     let sim = Simulation::new(model.clone(), protocol.clone())
         .map_err(|e| anyhow!("run {}: {e}", spec.id))?;
+    let size = SizeDraw::of(&sim);
     let mut sender = match &args.prefix {
         Some(p) => match Sender::open(p, args.tag, spec.id, args.attempt, 2 * bins) {
             Ok(s) => Some(s),
@@ -123,6 +125,7 @@ pub fn run(args: &WorkerArgs) -> Result<i32> {
                 bin_width_m: protocol.recording.bin_width_m,
                 width_m: model.width_m,
                 mean_diameter_m: model.mean_diameter_m,
+                size,
             };
             record
                 .save(&args.dir)

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use beltsim_output::results;
+use beltsim_output::run_metrics::SizeDraw;
 use beltsim_output::{PointStats, RunRecord, RECORD_VERSION};
 use beltsim_physics::{RunOutput, Simulation};
 use beltsim_scene::Scene;
@@ -56,6 +57,7 @@ fn record(plan: &Plan, r: &RunSpec, output: RunOutput) -> RunRecord {
         .expect("scene")
         .scene;
     let (m, p) = scene.to_kernel();
+    let size = SizeDraw::of(&Simulation::new(m.clone(), p.clone()).expect("setup"));
     RunRecord {
         version: RECORD_VERSION,
         run: r.clone(),
@@ -65,6 +67,7 @@ fn record(plan: &Plan, r: &RunSpec, output: RunOutput) -> RunRecord {
         bin_width_m: p.recording.bin_width_m,
         width_m: m.width_m,
         mean_diameter_m: m.mean_diameter_m,
+        size,
     }
 }
 
@@ -471,7 +474,8 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
         );
         let mut all = PointStats::default();
         recs.iter().for_each(|r| all.add(r));
-        let sem = all.vx_sem();
+        // The study stops on the size-adjusted error from three seeds on.
+        let sem = all.vx_sem_best();
         assert!((p["vx_sem_m_s"].as_f64().expect("sem") - sem).abs() <= 1e-15);
         match reason {
             "target met" => assert!(sem <= target, "point {point}: {sem}"),
@@ -485,7 +489,10 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
             recs.iter()
                 .filter(|r| r.run.seed < plan.runs[0].seed + seeds as u64 / 2)
                 .for_each(|r| half.add(r));
-            assert!(half.vx_sem() > target, "point {point} grew without need");
+            assert!(
+                half.vx_sem_best() > target,
+                "point {point} grew without need"
+            );
         }
         let row = res["rows"]
             .as_array()
@@ -494,6 +501,38 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
             .find(|r| r["point"] == point && r["observable"] == "vx")
             .expect("vx row");
         assert_eq!(row["n"].as_u64(), Some(seeds as u64));
+        // mean_cv and sem_cv: the least-squares intercept of V_x against the seeds' realized
+        // mean diameters at their expectation, computed here directly from the records.
+        let xs: Vec<f64> = recs.iter().map(|r| r.size.mean_d).collect();
+        let ys: Vec<f64> = recs.iter().map(|r| r.vx_mean()).collect();
+        let n = xs.len() as f64;
+        let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+        let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+        let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let syy: f64 = ys.iter().map(|y| (y - my).powi(2)).sum();
+        let mu = recs[0].size.expected_d;
+        assert_eq!(mu, 1.0, "U[0.5, 1.5] <d> has mean <d>");
+        if seeds >= 3 {
+            let b = sxy / sxx;
+            let mean_cv = my - b * (mx - mu);
+            let s2 = (syy - b * sxy) / (n - 2.0);
+            let sem_cv = (s2 * (1.0 / n + (mx - mu).powi(2) / sxx)).sqrt()
+                * beltsim_stats::control::t_one_sigma(seeds as u64 - 2);
+            let got = (
+                row["mean_cv"].as_f64().expect("mean_cv"),
+                row["sem_cv"].as_f64().expect("sem_cv"),
+            );
+            assert!(
+                (got.0 - mean_cv).abs() <= 1e-12 * mean_cv.abs().max(1e-9),
+                "point {point}: {got:?} {mean_cv}"
+            );
+            assert!(
+                (got.1 - sem_cv).abs() <= 1e-9 * sem_cv,
+                "point {point}: {got:?} {sem_cv}"
+            );
+        } else {
+            assert!(row["mean_cv"].is_null() && row["sem_cv"].is_null(), "{row}");
+        }
     }
     assert!(
         grown >= 1,
@@ -521,11 +560,23 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
         &std::fs::read_to_string(out2.join("adaptive.json")).expect("adaptive.json"),
     )
     .expect("json");
-    for p in report["points"].as_array().expect("points") {
+    let points = report["points"].as_array().expect("points");
+    for p in points {
         assert_eq!(p["seeds"].as_u64(), Some(2));
         if !p["met"].as_bool().expect("met") {
             assert_eq!(p["reason"].as_str(), Some("budget"));
         }
+    }
+    // report.html shows the decisions: a row per point, with its reason.
+    let html = std::fs::read_to_string(out2.join("report.html")).expect("report.html");
+    let table = &html[html
+        .find("id=\"adaptive-points\"")
+        .expect("decisions table")..];
+    let table = &table[..table.find("</table>").expect("table end")];
+    assert_eq!(table.matches("<tr><td>").count(), points.len());
+    for p in points {
+        let reason = p["reason"].as_str().expect("reason");
+        assert!(table.contains(&format!("<td>{reason}</td>")), "{reason}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
