@@ -72,7 +72,7 @@ impl CoRunning {
     /// The control-variate estimate of the mean of `y`, given `E[x] = mu`; `None` for fewer
     /// than three pairs or no spread in `x` (the slope is then undetermined).
     pub fn adjusted(&self, mu: f64) -> Option<Adjusted> {
-        if self.n < 3 || !(self.m2_x > 0.0) {
+        if self.n < 3 || self.m2_x.is_nan() || self.m2_x <= 0.0 {
             return None;
         }
         let n = self.n as f64;
