@@ -109,6 +109,8 @@ pub fn run(args: &AggregatorArgs) -> Result<()> {
     // Records already on disk (a resumed study) are part of the study from the start.
     for r in runs {
         if !in_share(args.share, r.id) {
+            // Another task's run: the recording's points complete without it.
+            live.outside_share(r.id, &rec)?;
             continue;
         }
         if RunRecord::load(&args.dir, &r).ok().flatten().is_some() {

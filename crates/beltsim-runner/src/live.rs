@@ -209,6 +209,17 @@ impl Live {
         std::mem::take(&mut self.heard).into_values().collect()
     }
 
+    /// Run `run` belongs to another share: the recording's points complete without it.
+    pub(crate) fn outside_share(&mut self, run: u32, rec: &Recorder) -> Result<()> {
+        match self.log.plan().runs.get(run as usize) {
+            Some(spec) => {
+                let point = spec.point;
+                self.log.run_ended(point, rec)
+            }
+            None => Ok(()),
+        }
+    }
+
     /// Every run's state to the recording (fraction done, failed, retries), at most every
     /// [`RUNS_PERIOD`].
     pub(crate) fn log_runs(&mut self, rec: &Recorder) -> Result<()> {
