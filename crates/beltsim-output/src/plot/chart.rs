@@ -116,6 +116,19 @@ fn legend_place(curves: &[Curve], x: (f64, f64), y: (f64, f64)) -> (SeriesLabelP
     (upper, y.0 + (y.1 - y.0) / (1.0 - fh - 0.03))
 }
 
+/// The y range stretched to zero when the data lie on one side of it, not far from it (the
+/// lower bound under half the upper, or the mirror): a magnitude reads from its baseline.
+fn with_zero((lo, hi): (f64, f64)) -> (f64, f64) {
+    let pad = 0.03 * (hi - lo).abs();
+    if lo > 0.0 && lo < 0.5 * hi {
+        (-pad, hi)
+    } else if hi < 0.0 && hi > 0.5 * lo {
+        (lo, pad)
+    } else {
+        (lo, hi)
+    }
+}
+
 /// Tick label: up to four significant digits, no trailing zeros, a true minus sign.
 pub(super) fn tick(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
@@ -133,7 +146,11 @@ pub(super) fn tick(v: f64) -> String {
             s
         }
     };
-    s.replace('-', "\u{2212}")
+    // A true minus sign in front (an exponent keeps its hyphen).
+    match s.strip_prefix('-') {
+        Some(rest) => format!("\u{2212}{rest}"),
+        None => s,
+    }
 }
 
 /// Draw `curves` with `title` and axis descriptions on `root`.
@@ -152,6 +169,7 @@ pub(super) fn draw<DB: DrawingBackend>(
             .flat_map(points)
             .flat_map(|(_, y, e)| [y - e, y + e]),
     );
+    let y = with_zero(y);
     let (legend_pos, y_top) = legend_place(curves, x, y);
     let y = (y.0, y_top);
     let mut chart = ChartBuilder::on(root)
@@ -253,4 +271,25 @@ pub(super) fn draw<DB: DrawingBackend>(
     }
     root.present().map_err(backend)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_reach_zero_and_ticks_read_plainly() {
+        // V_x from 0.012 to 0.19 m/s: the axis starts at zero (less 3% of the span).
+        let (lo, hi) = with_zero((0.012, 0.19));
+        assert!((lo + 0.03 * 0.178).abs() < 1e-12 && hi == 0.19);
+        // Far from zero, or across it: unchanged.
+        assert_eq!(with_zero((10.0, 12.0)), (10.0, 12.0));
+        assert_eq!(with_zero((-1.0, 2.0)), (-1.0, 2.0));
+        let (lo, hi) = with_zero((-0.19, -0.012));
+        assert!(lo == -0.19 && (hi - 0.03 * 0.178).abs() < 1e-12);
+        assert_eq!(tick(0.05), "0.05");
+        assert_eq!(tick(-0.1), "\u{2212}0.1");
+        assert_eq!(tick(20.0), "20");
+        assert_eq!(tick(2.5e-5), "2.5e-5");
+    }
 }

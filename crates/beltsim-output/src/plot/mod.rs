@@ -109,6 +109,8 @@ fn write_png_bytes(path: &Path, px: &[u8], (w, h): (u32, u32)) -> Result<()> {
         let mut enc = png::Encoder::new(&mut bytes, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Best);
+        enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
         let mut wr = enc.write_header().context("png header")?;
         wr.write_image_data(px).context("png data")?;
     }
