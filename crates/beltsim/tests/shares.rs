@@ -73,8 +73,17 @@ fn shares_merge_into_the_local_results_bit_for_bit() {
     ));
     let split = dir.join("split");
     ok(share(&s, &split, "0/3", true));
+    assert!(
+        !split.join("report.html").exists(),
+        "a share writes no report"
+    );
     // One share of three done: the aggregate reports the other two by task, and exits with 3.
     let o = beltsim(&["aggregate"], &[&split]);
+    let report = || std::fs::read_to_string(split.join("report.html")).expect("report.html");
+    assert!(
+        report().contains("id=\"missing-runs\""),
+        "the report lists no missing runs"
+    );
     assert_eq!(
         o.status.code(),
         Some(3),
@@ -94,6 +103,21 @@ fn shares_merge_into_the_local_results_bit_for_bit() {
     ok(share(&s, &split, "2/3", false));
     ok(share(&s, &split, "1/3", false));
     ok(beltsim(&["aggregate", "--quiet"], &[&split]));
+    assert!(
+        !report().contains("id=\"missing-runs\""),
+        "the merged study lists missing runs"
+    );
+    let inv: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(split.join("invocations.json")).expect("invocations.json"),
+    )
+    .expect("json");
+    let commands: Vec<&str> = inv
+        .as_array()
+        .expect("list")
+        .iter()
+        .map(|i| i["command"][1].as_str().expect("word"))
+        .collect();
+    assert_eq!(commands, ["aggregate", "aggregate"]);
     let (a, b) = (results_json(&local), results_json(&split));
     // JSON prints every f64 exactly: equal text is equal bits.
     assert_eq!(a["rows"], b["rows"]);
