@@ -3,15 +3,18 @@
 headless Chromium, with software WebGL, and write a screenshot once the data has loaded.
 
     rrd_screenshot.py RRD OUT.png [--size 1600x1000] [--timeout 180] [--chromium chromium]
-                      [--click X,Y]...
+                      [--min-wait 60] [--click X,Y]...
 
---click clicks the page at (X, Y) pixels once the data has loaded (e.g. on a tab), in order,
-and waits for the page to settle again before the screenshot.
+--min-wait is the least time (s) to wait before the page counts as loaded: the web viewer
+keeps taking in a recording for a while after it first draws (its "Latency" in the top bar),
+and a frame drawn meanwhile may show part of the data. --click clicks the page at (X, Y)
+pixels once the data has loaded (e.g. on a tab), in order, and waits for the page to settle
+again before the screenshot.
 
 Run it with the virtual environment's Python (`.venv/bin/python`, which has rerun-sdk and
 Pillow). The viewer and the browser listen on 127.0.0.1 only, on free ports; the browser runs
 with a fresh profile and no background networking. "Loaded" means: the page has drawn more
-than the loading screen (enough distinct colours) and two screenshots 3 s apart are the same.
+than the loading screen (enough distinct colours) and four screenshots 3 s apart are the same.
 
 Exits 0 having written OUT.png, or 1 naming what went wrong.
 """
@@ -136,6 +139,7 @@ def main():
 
     width, height = (int(v) for v in opt("--size", "1600x1000").split("x"))
     timeout = float(opt("--timeout", "180"))
+    min_wait = float(opt("--min-wait", "60"))
     clicks = [tuple(float(v) for v in args[i + 1].split(","))
               for i, a in enumerate(args) if a == "--click"]
     chromium = shutil.which(opt("--chromium", "chromium")) or shutil.which("chromium-browser")
@@ -197,13 +201,14 @@ def main():
                 cdp.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, **extra)
                 time.sleep(1.0)
 
-        start, last = time.time(), None
+        start, last, steady = time.time(), None, 0
         clicked, before, tries = None, None, 0
         while time.time() - start < timeout:
             time.sleep(3)
             png, colours = shot()
             # The loading screen has a handful of colours; the viewer with plots has hundreds.
-            if colours > 200 and last is not None and png == last and time.time() - start > 15:
+            steady = steady + 1 if colours > 200 and png == last else 0
+            if steady >= 3 and time.time() - start > min_wait:
                 if clicked is not None and png == before and tries < 3:
                     tries += 1  # the click changed nothing (the viewer was busy): again
                     click(*clicked)

@@ -4,7 +4,7 @@
 //!
 //! A time-series view plots against the viewer's one active timeline (Rerun has no per-view
 //! timeline, rerun-io/rerun#6828), so every plot's horizontal axis is a timeline of its own:
-//! the first swept axis (`frequency [Hz]`), the height (`z [0.1 <d>]`), `sim_time` and
+//! the first swept axis (`f [Hz]`), the height (`z [0.1 <d>]`), `sim_time` and
 //! `wall_time`. The study's blueprint makes the swept axis the active one (the headline V_x
 //! curve reads at once); the names of the other tabs say which timeline they plot against.
 //! Bar charts (each run's progress) and the pictures are static and read on any timeline.
@@ -16,7 +16,7 @@ use rerun::blueprint::{
     Spatial2DView, Tabs, TimePanel, TimeSeriesView, Vertical,
 };
 
-use crate::figures::short_label;
+use crate::figures::{labels, short_label};
 
 /// The wall-clock timeline: seconds since the study (or the recording) started.
 pub const WALL_TIME: &str = "wall_time";
@@ -27,30 +27,11 @@ pub const POINT: &str = "point";
 /// Most points drawn in one profile view.
 const POINTS_PER_PROFILE_VIEW: usize = 4;
 
-/// The unit of a scene key, from its suffix (`belt.frequency_hz` -> `Hz`); `None` when the key
-/// names none.
-pub fn unit_of(key: &str) -> Option<&'static str> {
-    let last = key.rsplit('.').next().unwrap_or(key);
-    [
-        ("_g_m_per_d", "g <m>/<d>"),
-        ("_m_s", "m/s"),
-        ("_hz", "Hz"),
-        ("_rad", "rad"),
-        ("_d", "<d>"),
-        ("_g", "g"),
-        ("_s", "s"),
-        ("_m", "m"),
-    ]
-    .iter()
-    .find(|(suffix, _)| last.ends_with(suffix))
-    .map(|(_, unit)| *unit)
-}
-
 /// A sequence timeline carrying real values `x` as `round(x * scale)`: the smallest power of
 /// ten (up to 10^4) that makes every value a whole number.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScaledTimeline {
-    /// The timeline's name: the quantity and its unit, e.g. `frequency [Hz]`, `z [0.1 <d>]`.
+    /// The timeline's name: the quantity and its unit, e.g. `f [Hz]`, `z [0.1 <d>]`.
     pub name: String,
     /// Sequence value per unit of the quantity.
     pub scale: f64,
@@ -132,20 +113,17 @@ impl Layout {
             .all(|p| p.numeric.first().copied().flatten().is_some());
         let x = match plan.axes.first() {
             Some(key) if numeric => {
-                let short = key
-                    .split('+')
-                    .map(|k| k.rsplit('.').next().unwrap_or(k))
-                    .collect::<Vec<_>>()
-                    .join("+");
-                let first = key.split('+').next().unwrap_or(key);
-                let quantity = match unit_of(first) {
-                    Some(_) => short
-                        .trim_end_matches(unit_suffix(first))
-                        .trim_end_matches('_')
-                        .to_string(),
-                    None => short,
-                };
-                ScaledTimeline::new(&quantity, unit_of(first), &x_value)
+                // The figures' words: `f [Hz]`, `γ, γ_s [g]` for an axis of several keys.
+                let parts: Vec<(String, String)> = key.split('+').map(labels::symbol).collect();
+                let names: Vec<&str> = parts.iter().map(|(s, _)| s.as_str()).collect();
+                let unit = parts.first().map(|(_, u)| u.as_str()).unwrap_or("");
+                // The viewer's font has no angle brackets: `⟨d⟩` is written `<d>`.
+                let unit = unit.replace('⟨', "<").replace('⟩', ">");
+                ScaledTimeline::new(
+                    &names.join(", "),
+                    (!unit.is_empty()).then_some(unit.as_str()),
+                    &x_value,
+                )
             }
             _ => ScaledTimeline::new("point", None, &x_value),
         };
@@ -215,14 +193,6 @@ impl Layout {
     pub fn vx_series(&self, p: usize) -> String {
         format!("transport/vx/series_{:02}", self.series_of[p])
     }
-}
-
-/// The unit suffix of `key` that [`unit_of`] read (`_hz`), or "".
-fn unit_suffix(key: &str) -> &'static str {
-    ["_g_m_per_d", "_m_s", "_hz", "_rad", "_d", "_g", "_s", "_m"]
-        .into_iter()
-        .find(|s| key.ends_with(s))
-        .unwrap_or("")
 }
 
 /// Entity of point `p`'s accumulating V_x (the mean over its runs so far, on `wall_time`).
@@ -418,19 +388,83 @@ pub fn convergence(cases: &[&str], wall_timeline: &str) -> Blueprint {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use beltsim_study::{Point, RunSpec};
+
+    /// Frequency (3 values) x shear damping (2 values), one run per point; panels `panel`.
+    fn two_axis_plan(panel: &dyn Fn(usize) -> Option<String>) -> Plan {
+        let mut plan = Plan::synthetic("t", 1, 20);
+        plan.axes = vec!["belt.frequency_hz".into(), "contact.damping_shear_g".into()];
+        plan.points = (0..6)
+            .map(|k| {
+                let (f, g) = ([10.0, 12.5, 20.0][k / 2], [10.0, 50.0][k % 2]);
+                Point {
+                    index: k as u32,
+                    coords: vec![
+                        ("belt.frequency_hz".into(), format!("{f}")),
+                        ("contact.damping_shear_g".into(), format!("{g}")),
+                    ],
+                    numeric: vec![Some(f), Some(g)],
+                    overrides: vec![],
+                    panel: panel(k),
+                    labels: vec![],
+                }
+            })
+            .collect();
+        plan.runs = (0..6)
+            .map(|k| RunSpec {
+                id: k,
+                point: k,
+                seed: 1,
+            })
+            .collect();
+        plan
+    }
+
+    #[test]
+    fn the_layout_names_the_axis_and_groups_series_and_profiles() {
+        let plan = two_axis_plan(&|_| None);
+        let layout = Layout::of(&plan);
+        assert_eq!(layout.x.name, "f [0.1 Hz]");
+        assert_eq!(
+            (0..6)
+                .map(|p| layout.x.at(layout.x_value[p]))
+                .collect::<Vec<_>>(),
+            [100, 100, 125, 125, 200, 200]
+        );
+        // One V_x series per value of the second axis, named as the figures name it.
+        assert_eq!(
+            layout.series,
+            [
+                short_label(&plan.points[0], 1),
+                short_label(&plan.points[1], 1)
+            ]
+        );
+        assert_ne!(layout.series[0], layout.series[1]);
+        assert_eq!(layout.series_of, [0, 1, 0, 1, 0, 1]);
+        assert_eq!(layout.vx_series(3), "transport/vx/series_01");
+        // Six points without panels: views of four and two points.
+        let groups: Vec<&Vec<u32>> = layout.profile_groups.iter().map(|g| &g.1).collect();
+        assert_eq!(groups, [&vec![0, 1, 2, 3], &vec![4, 5]]);
+        // Panels group first.
+        let panels = Layout::of(&two_axis_plan(&|k| Some(format!("g{}", k % 2))));
+        let groups: Vec<(&str, &Vec<u32>)> = panels
+            .profile_groups
+            .iter()
+            .map(|g| (g.0.split(':').next().unwrap_or(""), &g.1))
+            .collect();
+        assert_eq!(groups, [("g0", &vec![0, 2, 4]), ("g1", &vec![1, 3, 5])]);
+    }
 
     #[test]
     fn timelines_carry_the_values_and_name_the_unit() {
-        let f = ScaledTimeline::new("frequency", unit_of("belt.frequency_hz"), &[10.0, 16.0]);
-        assert_eq!(f.name, "frequency [Hz]");
+        let f = ScaledTimeline::new("f", Some("Hz"), &[10.0, 16.0]);
+        assert_eq!(f.name, "f [Hz]");
         assert_eq!(f.at(16.0), 16);
         let z = ScaledTimeline::new("z", Some("<d>"), &[0.5, 1.5, 2.5]);
         assert_eq!(z.name, "z [0.1 <d>]");
         assert_eq!(z.at(1.5), 15);
-        let a = ScaledTimeline::new("angle", unit_of("belt.angle_rad"), &[0.3125]);
-        assert_eq!(a.name, "angle [0.0001 rad]");
+        let a = ScaledTimeline::new("α", Some("rad"), &[0.3125]);
+        assert_eq!(a.name, "α [0.0001 rad]");
         assert_eq!(a.at(0.3125), 3125);
-        assert_eq!(unit_of("contact.stiffness_g_m_per_d"), Some("g <m>/<d>"));
-        assert_eq!(unit_of("belt.wall_mass"), None);
     }
 }
