@@ -20,7 +20,7 @@ fn chromium() -> Option<PathBuf> {
 
 /// `(point, mean, sem, sem_within)` of the V_x rows of `results.csv` (NaN for an empty or
 /// non-numeric cell).
-fn csv_vx(out: &Path) -> Vec<(String, f64, f64, f64)> {
+fn csv_vx(out: &Path) -> Vec<(String, f64, f64, f64, f64, f64)> {
     let text = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().expect("header").split(',').collect();
@@ -36,11 +36,21 @@ fn csv_vx(out: &Path) -> Vec<(String, f64, f64, f64)> {
         col("sem"),
         col("sem_within"),
     );
+    let (mc, sc) = (col("mean_cv"), col("sem_cv"));
     let num = |c: &str| c.trim().parse::<f64>().unwrap_or(f64::NAN);
     lines
         .map(|l| l.split(',').collect::<Vec<_>>())
         .filter(|c| c[o] == "vx")
-        .map(|c| (c[p].to_string(), num(c[m]), num(c[s]), num(c[w])))
+        .map(|c| {
+            (
+                c[p].to_string(),
+                num(c[m]),
+                num(c[s]),
+                num(c[w]),
+                num(c[mc]),
+                num(c[sc]),
+            )
+        })
         .collect()
 }
 
@@ -62,7 +72,7 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
     std::fs::write(
         &s,
         format!(
-            "[study]\nname = \"rpt\"\nscene = \"{}\"\nseeds = 2\nretries = 1\n\
+            "[study]\nname = \"rpt\"\nscene = \"{}\"\nseeds = 3\nretries = 1\n\
              set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles=2\", \
              \"protocol.settle_max_s=0.3\", \"output.bin_count=15\", \"output.trajectory=true\"]\n\n\
              [[axis]]\nkey = \"guards.energy_tolerance\"\nvalues = [0.05, 1e-9]\n",
@@ -100,10 +110,10 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
         .find("id=\"failed-runs\"")
         .expect("a table of failed runs")..];
     let failed = &failed[..failed.find("</table>").expect("table end")];
-    for run in ["<td>2</td>", "<td>3</td>"] {
+    for run in ["<td>3</td>", "<td>4</td>", "<td>5</td>"] {
         assert!(failed.contains(run), "run {run} not listed as failed");
     }
-    assert_eq!(failed.matches("energy balance does not close").count(), 2);
+    assert_eq!(failed.matches("energy balance does not close").count(), 3);
     // Provenance: the command line of the run, the version and the commit of the build.
     let inv: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("invocations.json")).expect("invocations.json"),
@@ -198,12 +208,13 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
         col("± sem across seeds [m/s]"),
         col("within-run sem [m/s]"),
     );
+    let (mc, sc) = (col("size-adjusted V_x [m/s]"), col("± adjusted sem [m/s]"));
     let rows = page["table"].as_array().expect("table");
     let csv = csv_vx(&out);
     assert_eq!(rows.len(), csv.len());
     // The point whose runs all failed has no V_x.
     assert_eq!(rows.len(), 1);
-    for (row, (point, mean, sem, within)) in rows.iter().zip(&csv) {
+    for (row, (point, mean, sem, within, mean_cv, sem_cv)) in rows.iter().zip(&csv) {
         let cell = |i: usize| row[i].as_str().expect("cell").to_string();
         assert_eq!(cell(0), *point);
         assert!(
@@ -220,6 +231,21 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
             same(&cell(w), *within),
             "point {point}: within {} vs {within}",
             cell(w)
+        );
+        // Three seeds: the size-adjusted mean and its error are there, as in results.csv.
+        assert!(
+            mean_cv.is_finite() && sem_cv.is_finite(),
+            "point {point}: no mean_cv"
+        );
+        assert!(
+            same(&cell(mc), *mean_cv),
+            "point {point}: mean_cv {}",
+            cell(mc)
+        );
+        assert!(
+            same(&cell(sc), *sem_cv),
+            "point {point}: sem_cv {}",
+            cell(sc)
         );
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -264,6 +264,8 @@ fn point_table(plan: &Plan, res: &Results) -> String {
         "legend",
         "V_x [m/s]",
         "± sem across seeds [m/s]",
+        "size-adjusted V_x [m/s]",
+        "± adjusted sem [m/s]",
         "within-run sem [m/s]",
         "seeds",
         "samples",
@@ -284,6 +286,14 @@ fn point_table(plan: &Plan, res: &Results) -> String {
             row.push(format!("<span class=\"vx-mean\">{}</span>", num(r.mean)));
             row.push(format!("<span class=\"vx-sem\">{}</span>", num(r.sem)));
             row.push(format!(
+                "<span class=\"vx-mean-cv\">{}</span>",
+                r.mean_cv.map_or_else(|| "n/a".into(), num)
+            ));
+            row.push(format!(
+                "<span class=\"vx-sem-cv\">{}</span>",
+                r.sem_cv.map_or_else(|| "n/a".into(), num)
+            ));
+            row.push(format!(
                 "<span class=\"vx-sem-within\">{}</span>",
                 r.sem_within.map_or_else(|| "n/a".into(), num)
             ));
@@ -294,7 +304,10 @@ fn point_table(plan: &Plan, res: &Results) -> String {
         .collect();
     let mut s = String::from(
         "<h2 id=\"results\">V_x per point</h2>\n<p>Mean over seeds ± its standard error across \
-         seeds; the within-run error is the blocking error of the runs' time averages, \
+         seeds; the size-adjusted mean corrects each seed by its packing's realized mean \
+         diameter, whose expectation is known (a control variate, from 3 seeds; its error \
+         includes the fit's and is a 68% interval also for few seeds; an adaptive study stops \
+         on it); the within-run error is the blocking error of the runs' time averages, \
          sqrt(Σ sem_i²)/n. The same numbers as <code>results.csv</code>.</p>\n",
     );
     s += &table("vx-table", &head, &rows);
