@@ -9,31 +9,13 @@ use std::path::{Path, PathBuf};
 mod common;
 
 use beltsim_output::record::RunRecord;
+use common::{beltsim_with as beltsim, ok};
 
 const WIDTH_D: f64 = 0.5;
 const BINS: usize = 60;
 
 fn tmp(name: &str) -> PathBuf {
     common::tmp("bins", name)
-}
-
-fn ok(o: std::process::Output) -> std::process::Output {
-    assert!(
-        o.status.success(),
-        "beltsim failed ({}): {}",
-        o.status,
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn beltsim(args: &[&str], paths: &[&Path]) -> std::process::Output {
-    let mut c = common::beltsim();
-    c.args(args);
-    for p in paths {
-        c.arg(p);
-    }
-    c.output().expect("run beltsim")
 }
 
 /// The expected centre of bin `k` (`<d>`).

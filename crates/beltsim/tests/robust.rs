@@ -1,6 +1,6 @@
 //! A study survives what goes wrong around it: a hung worker (the watchdog), a second
-//! invocation on the same folder (the lock), SIGTERM (exit 143, then resume), and a corrupt
-//! run record (recognised by its checksum and redone).
+//! invocation on the same folder (the lock), and a corrupt run record (recognised by its
+//! checksum and redone). Signals are in `study.rs`.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -9,7 +9,9 @@ use beltsim_output::record::record_path;
 
 mod common;
 
-use common::{beltsim, kill9, results_json, signal, spawn_study, study, wait_for, workers_of};
+use common::{
+    beltsim, kill9, results_json, resume, signal, spawn_study, study, wait_for, workers_of,
+};
 
 fn tmp(name: &str) -> PathBuf {
     common::tmp("robust", name)
@@ -151,47 +153,11 @@ fn a_folder_in_use_is_refused_with_the_holders_pid_and_a_dead_holder_is_taken_ov
     for (w, _) in workers_of(&out) {
         kill9(w);
     }
-    let o = beltsim()
-        .args(["run", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .expect("resume");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    resume(&out);
     assert_eq!(
         results_json(&out)["missing_runs"].as_array().map(Vec::len),
         Some(0)
     );
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn sigterm_stops_the_study_with_143_and_resume_finishes_it() {
-    let dir = tmp("sigterm");
-    let s = study(&dir, "sigterm", &[30.0, 50.0], 2, 150);
-    let out = dir.join("out");
-    let mut child = spawn_study(&s, &out, 2);
-    wait_for("workers", Duration::from_secs(60), || {
-        workers_of(&out).len() == 2
-    });
-    std::thread::sleep(Duration::from_millis(300));
-    signal(child.id(), "TERM");
-    let status = child.wait().expect("coordinator");
-    assert_eq!(
-        status.code(),
-        Some(143),
-        "a study stopped by SIGTERM exits with 143"
-    );
-    wait_for("workers to end", Duration::from_secs(10), || {
-        workers_of(&out).is_empty()
-    });
-    let o = beltsim()
-        .args(["run", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .expect("resume");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let done = results_json(&out);
-    assert_eq!(done["missing_runs"].as_array().map(Vec::len), Some(0));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

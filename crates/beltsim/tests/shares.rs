@@ -7,29 +7,10 @@ use std::path::{Path, PathBuf};
 
 mod common;
 
-use common::{results_json, study};
+use common::{beltsim_with as beltsim, ok, results_json, study};
 
 fn tmp(name: &str) -> PathBuf {
     common::tmp("shares", name)
-}
-
-fn beltsim(args: &[&str], paths: &[&Path]) -> std::process::Output {
-    let mut c = common::beltsim();
-    c.args(args);
-    for p in paths {
-        c.arg(p);
-    }
-    c.output().expect("run beltsim")
-}
-
-fn ok(o: std::process::Output) -> std::process::Output {
-    assert!(
-        o.status.success(),
-        "beltsim failed ({}): {}",
-        o.status,
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
 }
 
 /// The runs' rows without their wall times (which differ between two runs of a seed).

@@ -16,7 +16,7 @@ use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSI
 mod common;
 
 use common::{
-    beltsim, kill9, results_json, root, signal, spawn_study, study, wait_for, workers_of,
+    beltsim, kill9, results_json, resume, root, signal, spawn_study, study, wait_for, workers_of,
 };
 
 fn tmp(name: &str) -> PathBuf {
@@ -245,12 +245,7 @@ fn resumed_study_gives_the_same_aggregates() {
         shm_files(&old_prefix) > 0,
         "the killed study left nothing to clean up?"
     );
-    let o = beltsim()
-        .args(["run", "--quiet", "--resume"])
-        .arg(&part)
-        .output()
-        .expect("resume");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    resume(&part);
     assert_same_rows(&results_json(&whole), &results_json(&part));
     // What the killed coordinator left in shared memory is gone.
     assert_eq!(
@@ -271,44 +266,43 @@ fn shm_files(prefix: &str) -> usize {
 }
 
 #[test]
-fn ctrl_c_stops_the_study_cleanly_and_resume_finishes_it() {
-    let dir = tmp("sigint");
-    let s = study(&dir, "sigint", &[30.0, 50.0], 2, 150);
-    let out = dir.join("out");
-    let mut child = spawn_study(&s, &out, 2);
-    wait_for("workers", Duration::from_secs(60), || {
-        workers_of(&out).len() == 2
-    });
-    std::thread::sleep(Duration::from_millis(300));
-    signal(child.id(), "INT");
-    let t = Instant::now();
-    let status = child.wait().expect("coordinator");
-    assert!(t.elapsed() < Duration::from_secs(20), "slow shutdown");
-    assert_eq!(
-        status.code(),
-        Some(130),
-        "a study stopped by Ctrl-C exits with 130"
-    );
-    wait_for("workers to end", Duration::from_secs(10), || {
-        workers_of(&out).is_empty()
-    });
-    let partial = results_json(&out);
-    assert!(
-        !partial["missing_runs"]
-            .as_array()
-            .expect("missing")
-            .is_empty(),
-        "nothing was missing after the interrupt"
-    );
-    let o = beltsim()
-        .args(["run", "--quiet", "--resume"])
-        .arg(&out)
-        .output()
-        .expect("resume");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let done = results_json(&out);
-    assert_eq!(done["missing_runs"].as_array().map(Vec::len), Some(0));
-    assert_eq!(done["failed_runs"].as_array().map(Vec::len), Some(0));
+fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
+    // Ctrl-C (SIGINT) exits with 130, SIGTERM (a scheduler's time limit) with 143.
+    for (name, code) in [("INT", 130), ("TERM", 143)] {
+        let dir = tmp(&format!("sig{name}"));
+        let s = study(&dir, "signal", &[30.0, 50.0], 2, 150);
+        let out = dir.join("out");
+        let mut child = spawn_study(&s, &out, 2);
+        wait_for("workers", Duration::from_secs(60), || {
+            workers_of(&out).len() == 2
+        });
+        std::thread::sleep(Duration::from_millis(300));
+        signal(child.id(), name);
+        let t = Instant::now();
+        let status = child.wait().expect("coordinator");
+        assert!(t.elapsed() < Duration::from_secs(20), "slow shutdown");
+        assert_eq!(
+            status.code(),
+            Some(code),
+            "a study stopped by SIG{name} exits with {code}"
+        );
+        wait_for("workers to end", Duration::from_secs(10), || {
+            workers_of(&out).is_empty()
+        });
+        let partial = results_json(&out);
+        assert!(
+            !partial["missing_runs"]
+                .as_array()
+                .expect("missing")
+                .is_empty(),
+            "nothing was missing after SIG{name}"
+        );
+        resume(&out);
+        let done = results_json(&out);
+        assert_eq!(done["missing_runs"].as_array().map(Vec::len), Some(0));
+        assert_eq!(done["failed_runs"].as_array().map(Vec::len), Some(0));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
 
 #[test]

@@ -106,3 +106,29 @@ pub fn spawn_study(study: &Path, out: &Path, jobs: usize) -> Child {
         .spawn()
         .expect("spawn study")
 }
+
+/// `beltsim ARGS PATHS...`, run to its end.
+pub fn beltsim_with(args: &[&str], paths: &[&Path]) -> std::process::Output {
+    let mut c = beltsim();
+    c.args(args);
+    for p in paths {
+        c.arg(p);
+    }
+    c.output().expect("run beltsim")
+}
+
+/// `o`, after asserting that it succeeded (its stderr otherwise).
+pub fn ok(o: std::process::Output) -> std::process::Output {
+    assert!(
+        o.status.success(),
+        "beltsim failed ({}): {}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// `beltsim run --quiet --resume OUT`, which must succeed.
+pub fn resume(out: &Path) -> std::process::Output {
+    ok(beltsim_with(&["run", "--quiet", "--resume"], &[out]))
+}
