@@ -109,7 +109,8 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
     // In floating point: no scene, however long, overflows the count.
     let cycles = protocol.transient_cycles as f64 + protocol.average_cycles as f64;
     let steps = cycles * r.steps_per_cycle as f64;
-    let settle_steps = (protocol.settle_max_s / r.dt_s).ceil();
+    let need =
+        beltsim_physics::resources::estimate(&model, &protocol, r.dt_s, r.steps_per_cycle as f64);
     println!(
         "integrator       {} dt = {:.6e} s ({} steps per cycle, {:.1} steps per shortest contact)",
         r.scheme.name(),
@@ -136,14 +137,13 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
         steps
     );
     let est = steps * model.count as f64 / PARTICLE_STEPS_PER_S;
-    let est_max = (steps + settle_steps) * model.count as f64 / PARTICLE_STEPS_PER_S;
+    let est_max = need.particle_steps / PARTICLE_STEPS_PER_S;
     println!(
         "estimated time   {:.1} s shaking (+ up to {:.1} s settling), one thread at ~{:.0e} particle-steps/s",
         est,
         est_max - est,
         PARTICLE_STEPS_PER_S
     );
-    let need = scene.resources(&r);
     println!(
         "resources        about {:.1} MiB of memory, at most {:.3e} steps = {:.3e} particle-steps (limits: {}, {:e} particle-steps)",
         need.memory_bytes / (1024.0 * 1024.0),

@@ -169,6 +169,7 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
         if s.vx.n == 0 {
             continue;
         }
+        let vx_cv = s.vx_adjusted();
         out.push(Row {
             point: p.index,
             params: params.clone(),
@@ -176,8 +177,8 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
             z_d: None,
             mean: s.vx.mean,
             sem: s.vx_sem(),
-            mean_cv: s.vx_adjusted().map(|a| a.mean),
-            sem_cv: s.vx_adjusted().map(|a| a.sem),
+            mean_cv: vx_cv.map(|a| a.mean),
+            sem_cv: vx_cv.map(|a| a.sem),
             sem_within: Some(s.vx_sem_within()),
             n: s.vx.n,
             samples: Some(s.samples),

@@ -233,8 +233,14 @@ fn number(v: f64) -> String {
     }
 }
 
-/// This machine's memory (bytes), from `/proc/meminfo`; `None` where it cannot be read.
+/// This machine's memory (bytes), from `/proc/meminfo` (read once per process); `None` where
+/// it cannot be read.
 pub fn machine_memory_bytes() -> Option<f64> {
+    static MEMORY: std::sync::OnceLock<Option<f64>> = std::sync::OnceLock::new();
+    *MEMORY.get_or_init(read_machine_memory)
+}
+
+fn read_machine_memory() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;

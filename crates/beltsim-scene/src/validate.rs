@@ -223,7 +223,7 @@ impl Scene {
     /// Check the time step against the stability bounds (the error names `integrator.dt_s`) and
     /// the contacts against the scene's fastest impact (`contact.stiffness_g_m_per_d`).
     ///
-    /// Then the run's resources ([`Scene::resources`]): a run that would need more memory than
+    /// Then the run's resources ([`phys::resources::estimate`]): a run that would need more memory than
     /// `limits.max_memory_gib` (default: this machine's) or more particle-steps than
     /// `limits.max_particle_steps` is refused, with the estimate and the key that sets it.
     pub fn check_stability(&self, file: &str) -> Result<phys::StabilityReport, SceneError> {
@@ -237,7 +237,12 @@ impl Scene {
             .into(),
             reason: r.to_string(),
         })?;
-        let need = self.resources(&report);
+        let need = phys::resources::estimate(
+            &model,
+            &protocol,
+            report.dt_s,
+            report.steps_per_cycle as f64,
+        );
         let err = |key: &str, reason: String| SceneError {
             file: file.to_string(),
             key: key.to_string(),
@@ -285,16 +290,5 @@ impl Scene {
             ));
         }
         Ok(report)
-    }
-
-    /// The estimated memory and steps of a run of this scene at the step of `report`.
-    pub fn resources(&self, report: &phys::StabilityReport) -> phys::Resources {
-        let (model, protocol) = self.to_kernel();
-        phys::resources::estimate(
-            &model,
-            &protocol,
-            report.dt_s,
-            report.steps_per_cycle as f64,
-        )
     }
 }
