@@ -38,11 +38,14 @@ pub fn num(v: f64) -> String {
     format!("{v:.digits$}")
 }
 
-/// A table: a header row and rows of cells, each cell already HTML; `id` names the table.
+/// A table: a header row and rows of cells, each cell already HTML; `id` names the table. A
+/// header may break after a `.` or a `+` (a swept key such as
+/// `particles.mass_exponent+belt.wall_mass` would otherwise widen its column past the page).
 pub fn table(id: &str, head: &[&str], rows: &[Vec<String>]) -> String {
     let mut s = format!("<table id=\"{}\"><thead><tr>", esc(id));
     for h in head {
-        let _ = write!(s, "<th>{}</th>", esc(h));
+        let breakable = esc(h).replace('.', ".<wbr>").replace('+', "+<wbr>");
+        let _ = write!(s, "<th>{breakable}</th>");
     }
     s.push_str("</tr></thead><tbody>\n");
     for r in rows {
