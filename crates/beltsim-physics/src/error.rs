@@ -3,7 +3,7 @@
 use crate::stability::Refusal;
 
 /// Phase of the protocol.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Phase {
     /// Falling onto the belt at rest.

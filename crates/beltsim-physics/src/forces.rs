@@ -50,7 +50,7 @@ pub struct ObstacleGeom {
 }
 
 /// Per-step sums the diagnostics and guards need.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tally {
     /// Elastic energy `sum 1/2 Y delta^2` (`<m> m^2/s^2`).
     pub elastic: f64,
@@ -74,8 +74,6 @@ pub struct DiscView<'a> {
     pub radius: &'a [f64],
     /// `1 / d_i` (1/m).
     pub inv_diameter: &'a [f64],
-    /// Masses `m_i` (in `<m>`).
-    pub mass: &'a [f64],
     /// `m_eff / <m>` against the belt (dimensionless).
     pub meff_belt: &'a [f64],
     /// `m_eff / <m>` against the obstacle (dimensionless).
@@ -109,6 +107,8 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     kin: Kinematics<'_>,
     pair_i: &[u32],
     pair_j: &[u32],
+    pair_sum: &[f64],
+    pair_meff: &[f64],
     near_obstacle: &[u32],
     fx: &mut [f64],
     fz: &mut [f64],
@@ -116,11 +116,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let n = kin.x.len();
     let mut t = Tally::default();
     let (x, z, vx, vz) = (&kin.x[..n], &kin.z[..n], &kin.vx[..n], &kin.vz[..n]);
-    let (radius, inv_diameter, mass) = (
-        &discs.radius[..n],
-        &discs.inv_diameter[..n],
-        &discs.mass[..n],
-    );
+    let (radius, inv_diameter) = (&discs.radius[..n], &discs.inv_diameter[..n]);
     let meff_belt = &discs.meff_belt[..n];
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
@@ -157,12 +153,14 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         }
     }
 
-    for (&i, &j) in pair_i.iter().zip(pair_j) {
-        let (i, j) = (i as usize, j as usize);
+    let pairs = pair_i.len();
+    let (pair_j, pair_sum, pair_meff) = (&pair_j[..pairs], &pair_sum[..pairs], &pair_meff[..pairs]);
+    for k in 0..pairs {
+        let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
         let dx = min_image(x[j] - x[i], p.width, p.half_width);
         let dz = z[j] - z[i];
         let r2 = dx * dx + dz * dz;
-        let sum = radius[i] + radius[j];
+        let sum = pair_sum[k];
         if r2 >= sum * sum {
             continue;
         }
@@ -170,7 +168,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         let inv_r = 1.0 / r;
         let (nx, nz) = (dx * inv_r, dz * inv_r);
         let delta = sum - r;
-        let meff = mass[i] * mass[j] / (mass[i] + mass[j]);
+        let meff = pair_meff[k];
         let (dvx, dvz) = (vx[i] - vx[j], vz[i] - vz[j]);
         let vn = dvx * nx + dvz * nz;
         // Force on i along n (n points from i to j): spring pushes i away, dashpot opposes vn.

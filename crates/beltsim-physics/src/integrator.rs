@@ -85,7 +85,7 @@ pub fn correct_one(scheme: Scheme, r: &mut [f64; 6], target_r2: f64) {
 }
 
 /// Scaled derivatives of all discs along one axis, structure of arrays.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Axis {
     /// `r[k][i]`: k-th scaled derivative of disc i.
     pub r: [Vec<f64>; 6],
@@ -147,6 +147,7 @@ pub fn predict_axis<S: SchemeKind>(a: &mut Axis) {
 /// some disc's predicted centre moved farther than `sqrt(max_drift_sq)` (`max_drift_sq` in m^2)
 /// from its reference `(x_ref, z_ref)` (m), or is not finite, so that the positions are read
 /// once per step.
+#[inline(always)]
 pub fn predict_both<S: SchemeKind>(
     xs: &mut Axis,
     zs: &mut Axis,
@@ -186,6 +187,7 @@ pub fn predict_both<S: SchemeKind>(
 /// Corrector over both axes in one pass: the new `r_2` target of disc i is its force (per `<m>`)
 /// times `half_dt2_over_mass[i] = dt^2 / (2 m_i)` (s^2, with `m_i` in `<m>`), plus `bias_z` along z
 /// (gravity's `-g dt^2 / 2`, m).
+#[inline(always)]
 pub fn correct_both<S: SchemeKind>(
     xs: &mut Axis,
     zs: &mut Axis,
@@ -210,6 +212,54 @@ pub fn correct_both<S: SchemeKind>(
         store::<S>([x0, x1, x2, x3, x4, x5], i, v);
         store::<S>([z0, z1, z2, z3, z4, z5], i, w);
     }
+}
+
+/// The corrector of one step and the predictor of the next over both axes in one pass (the
+/// arrays are read and written once per step instead of twice, which is what a system larger
+/// than the cache pays for): per disc exactly [`correct_both`] then [`predict_both`], so the
+/// same bits. Returns whether some disc's predicted centre moved farther than
+/// `sqrt(max_drift_sq)` from its reference, as [`predict_both`] does.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn correct_predict_both<S: SchemeKind>(
+    xs: &mut Axis,
+    zs: &mut Axis,
+    fx: &[f64],
+    fz: &[f64],
+    half_dt2_over_mass: &[f64],
+    bias_z: f64,
+    x_ref: &[f64],
+    z_ref: &[f64],
+    max_drift_sq: f64,
+) -> bool {
+    let n = xs.r[0].len();
+    if x_ref.len() != n || z_ref.len() != n {
+        correct_both::<S>(xs, zs, fx, fz, half_dt2_over_mass, bias_z);
+        return predict_both::<S>(xs, zs, x_ref, z_ref, max_drift_sq);
+    }
+    let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
+    let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
+    let (fx, fz, half_dt2_over_mass) = (&fx[..n], &fz[..n], &half_dt2_over_mass[..n]);
+    let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
+    let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
+    let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
+    let (z3, z4, z5) = (&mut z3[..n], &mut z4[..n], &mut z5[..n]);
+    let (xr, zr) = (&x_ref[..n], &z_ref[..n]);
+    let mut moved = false;
+    for i in 0..n {
+        let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
+        let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
+        correct_one(S::SCHEME, &mut v, fx[i] * half_dt2_over_mass[i]);
+        correct_one(S::SCHEME, &mut w, fz[i] * half_dt2_over_mass[i] + bias_z);
+        predict_one(S::SCHEME, &mut v);
+        predict_one(S::SCHEME, &mut w);
+        store::<S>([x0, x1, x2, x3, x4, x5], i, v);
+        store::<S>([z0, z1, z2, z3, z4, z5], i, w);
+        let dx = v[0] - xr[i];
+        let dz = w[0] - zr[i];
+        moved |= !(dx * dx + dz * dz <= max_drift_sq);
+    }
+    moved
 }
 
 /// Compile-time choice of scheme, so that each kernel variant is a separate monomorphised loop.

@@ -12,8 +12,9 @@
 
 // `!(x <= limit)` is how the guards say "past the limit or NaN": keep it.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
-// The FTZ/DAZ switch of `fpu` is the only unsafe code, allowed there alone (`forbid` could not
-// be lifted for one module).
+// The only unsafe code: the FTZ/DAZ switch of `fpu`, and the call of the step loop's AVX2 and
+// AVX-512 builds in `sim/step.rs` once the CPU's features are checked; allowed there alone
+// (`forbid` could not be lifted for them).
 #![deny(unsafe_code)]
 
 pub mod error;
@@ -38,5 +39,8 @@ pub use model::{
 };
 pub use observe::{Block, Series, Snapshot, Trajectory};
 pub use resources::Resources;
-pub use sim::{DiscInit, Event, Progress, RunOutput, SettleOutcome, Simulation, Variant};
+pub use sim::{
+    DiscInit, Event, Progress, Run, RunCheckpoint, RunOutput, RunState, SettleOutcome, SimState,
+    Simulation, Stage, Variant, Vectors,
+};
 pub use stability::{ContactCase, StabilityReport};

@@ -8,15 +8,27 @@
 //! half of its neighbours. Column-major order keeps the discs of a thin, wide bed that sit above
 //! one another close in memory once the simulation re-sorts them into cell order.
 
+use serde::{Deserialize, Serialize};
+
 use crate::math::min_image;
 
 /// Pairs and obstacle candidates valid until a disc moves by half the skin.
-#[derive(Clone, Debug, Default)]
+///
+/// Serialised with a run's checkpoint: the pairs' order is the order in which forces are
+/// summed, so a continued run needs this very list to give the same bits. The cell arrays are
+/// scratch of the build and are not kept.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct VerletList {
     /// First disc of each pair.
     pub pair_i: Vec<u32>,
     /// Second disc of each pair.
     pub pair_j: Vec<u32>,
+    /// `r_i + r_j` of each pair (m): the contact distance, read with the pair instead of from
+    /// two scattered radii.
+    pub pair_sum: Vec<f64>,
+    /// `m_i m_j / (m_i + m_j)` of each pair (in `<m>`): the pair's reduced mass, computed once
+    /// per build instead of once per step.
+    pub pair_meff: Vec<f64>,
     /// Discs near the obstacle.
     pub near_obstacle: Vec<u32>,
     /// Discs in cell order after the last build (a locality-improving permutation).
@@ -26,10 +38,13 @@ pub struct VerletList {
     /// z of every disc at the last build (m).
     pub z_ref: Vec<f64>,
     /// Cell of every disc at the last build (column-major index).
+    #[serde(skip)]
     cell_of: Vec<u32>,
     /// Start of every cell's discs in `order`, and one past the last cell's.
+    #[serde(skip)]
     cell_start: Vec<u32>,
     /// Fill cursor of every cell during the counting sort.
+    #[serde(skip)]
     cell_fill: Vec<u32>,
     /// Number of builds so far.
     pub builds: u64,
@@ -54,6 +69,8 @@ impl VerletList {
         Self {
             pair_i: Vec::with_capacity(8 * n),
             pair_j: Vec::with_capacity(8 * n),
+            pair_sum: Vec::with_capacity(8 * n),
+            pair_meff: Vec::with_capacity(8 * n),
             near_obstacle: Vec::with_capacity(n.min(1024)),
             order: Vec::with_capacity(n),
             x_ref: Vec::with_capacity(n),
@@ -65,9 +82,48 @@ impl VerletList {
         }
     }
 
-    /// Build the list for discs at `(x, z)` (m) with radii `radius` (m). `x` must already be
-    /// wrapped into `[0, width)`.
-    pub fn build(&mut self, x: &[f64], z: &[f64], radius: &[f64], g: &ListGeometry) {
+    /// Give a list read back from a checkpoint the room of [`Self::with_capacity`] (so that
+    /// the step loop does not allocate after a restart), and check that it fits `n` discs:
+    /// every index in range and a reference position for each disc.
+    pub fn restored(mut self, n: usize) -> Option<Self> {
+        let in_range = |v: &[u32]| v.iter().all(|&i| (i as usize) < n);
+        let pairs = self.pair_i.len();
+        let fits = self.pair_j.len() == pairs
+            && self.pair_sum.len() == pairs
+            && self.pair_meff.len() == pairs
+            && in_range(&self.pair_i)
+            && in_range(&self.pair_j)
+            && in_range(&self.near_obstacle)
+            && in_range(&self.order)
+            && self.x_ref.len() == n
+            && self.z_ref.len() == n;
+        if !fits {
+            return None;
+        }
+        let room = Self::with_capacity(n);
+        for (v, r) in [
+            (&mut self.pair_i, &room.pair_i),
+            (&mut self.pair_j, &room.pair_j),
+            (&mut self.near_obstacle, &room.near_obstacle),
+            (&mut self.order, &room.order),
+            (&mut self.cell_of, &room.cell_of),
+            (&mut self.cell_start, &room.cell_start),
+            (&mut self.cell_fill, &room.cell_fill),
+        ] {
+            v.reserve(r.capacity().saturating_sub(v.len()));
+        }
+        for (v, r) in [
+            (&mut self.pair_sum, &room.pair_sum),
+            (&mut self.pair_meff, &room.pair_meff),
+        ] {
+            v.reserve(r.capacity().saturating_sub(v.len()));
+        }
+        Some(self)
+    }
+
+    /// Build the list for discs at `(x, z)` (m) with radii `radius` (m) and masses `mass` (in
+    /// `<m>`). `x` must already be wrapped into `[0, width)`.
+    pub fn build(&mut self, x: &[f64], z: &[f64], radius: &[f64], mass: &[f64], g: &ListGeometry) {
         let n = x.len();
         self.builds += 1;
         self.x_ref.clear();
@@ -76,6 +132,8 @@ impl VerletList {
         self.z_ref.extend_from_slice(z);
         self.pair_i.clear();
         self.pair_j.clear();
+        self.pair_sum.clear();
+        self.pair_meff.clear();
         self.near_obstacle.clear();
         self.order.clear();
         let half_width = 0.5 * g.width;
@@ -99,7 +157,7 @@ impl VerletList {
             self.order.extend(0..n as u32);
             for i in 0..n {
                 for j in i + 1..n {
-                    self.try_pair(i, j, x, z, radius, g.width, half_width, skin);
+                    self.try_pair(i, j, x, z, radius, mass, g.width, half_width, skin);
                 }
             }
             return;
@@ -151,7 +209,7 @@ impl VerletList {
                 for a in a0..a1 {
                     for b in a + 1..a1 {
                         let (i, j) = (self.order[a] as usize, self.order[b] as usize);
-                        self.try_pair(i, j, x, z, radius, g.width, half_width, skin);
+                        self.try_pair(i, j, x, z, radius, mass, g.width, half_width, skin);
                     }
                 }
                 // Half stencil: east, and the three cells of the row above.
@@ -168,7 +226,7 @@ impl VerletList {
                     for a in a0..a1 {
                         for b in b0..b1 {
                             let (i, j) = (self.order[a] as usize, self.order[b] as usize);
-                            self.try_pair(i, j, x, z, radius, g.width, half_width, skin);
+                            self.try_pair(i, j, x, z, radius, mass, g.width, half_width, skin);
                         }
                     }
                 }
@@ -186,6 +244,7 @@ impl VerletList {
         x: &[f64],
         z: &[f64],
         radius: &[f64],
+        mass: &[f64],
         width: f64,
         half_width: f64,
         skin: f64,
@@ -197,6 +256,9 @@ impl VerletList {
             let (a, b) = if i < j { (i, j) } else { (j, i) };
             self.pair_i.push(a as u32);
             self.pair_j.push(b as u32);
+            // As the force loop computed them per step (sums and products commute exactly).
+            self.pair_sum.push(radius[a] + radius[b]);
+            self.pair_meff.push(mass[a] * mass[b] / (mass[a] + mass[b]));
         }
     }
 }

@@ -1,24 +1,31 @@
 //! The simulation's state and its stepping: construction from a model, a protocol and discs,
 //! accessors and energies, the force evaluation, the neighbour-list rebuild and the step loop
-//! with its guards. The settle / shake / average protocol is in `sim/protocol.rs` (a child
-//! module, so that it works on the same private state without widening its visibility).
+//! with its guards. The protocol's pieces are in `sim/protocol.rs`, the resumable settle /
+//! shake / average sequence in `sim/run.rs`, the state as a value (checkpoints) in
+//! `sim/state.rs`: child modules, so that they work on the same private state without
+//! widening its visibility.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Abort, AbortKind, Phase, SetupError};
 use crate::forces::{self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally};
-use crate::fpu::FlushDenormals;
-use crate::integrator::{correct_both, predict_both, Axis, SchemeKind, Vv, G5, G6};
+use crate::integrator::Axis;
 use crate::model::{effective_mass, Model, Protocol, Scheme};
 use crate::neighbors::{ListGeometry, VerletList};
 use crate::setup::check_model;
 use crate::stability::{self, StabilityReport};
 
 mod protocol;
+mod run;
+mod state;
+mod step;
 
 pub use crate::ledger::EnergyLedger;
 pub use crate::setup::{place, DiscInit};
 pub use protocol::{Event, Progress, RunOutput, SettleOutcome};
+pub use run::{Run, RunCheckpoint, RunState, Stage};
+pub use state::SimState;
+pub use step::Vectors;
 
 /// Which step-loop variant runs: features a scene does not use are compiled out of it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -106,6 +113,8 @@ pub struct Simulation {
     max_overlap: f64,
     /// Largest overlap / smaller diameter in the current block of the averaging window.
     window_overlap: f64,
+    /// Vector width of the step loop (the widest the CPU has; see `sim/step.rs`).
+    vectors: Vectors,
 }
 
 /// Re-sort discs into cell order every this many list builds (large systems only).
@@ -199,6 +208,7 @@ impl Simulation {
             last_tally: Tally::default(),
             max_overlap: 0.0,
             window_overlap: 0.0,
+            vectors: Vectors::detect(),
             stability,
             variant,
             dt,
@@ -431,7 +441,6 @@ impl Simulation {
             DiscView {
                 radius: &self.radius,
                 inv_diameter: &self.inv_diameter,
-                mass: &self.mass,
                 meff_belt: &self.meff_belt,
                 meff_obstacle: &self.meff_obstacle,
             },
@@ -443,6 +452,8 @@ impl Simulation {
             },
             &self.list.pair_i,
             &self.list.pair_j,
+            &self.list.pair_sum,
+            &self.list.pair_meff,
             &self.list.near_obstacle,
             &mut self.fx,
             &mut self.fz,
@@ -484,6 +495,7 @@ impl Simulation {
             &self.xs.r[0],
             &self.zs.r[0],
             &self.radius,
+            &self.mass,
             &self.list_geometry,
         );
         if n >= SORT_MIN_DISCS && self.list.builds % SORT_EVERY_BUILDS == 1 {
@@ -492,6 +504,7 @@ impl Simulation {
                 &self.xs.r[0],
                 &self.zs.r[0],
                 &self.radius,
+                &self.mass,
                 &self.list_geometry,
             );
         }
@@ -549,76 +562,6 @@ impl Simulation {
             value,
             stability_margin: self.stability.margin,
         }
-    }
-
-    /// Advance by `steps` steps with the variant chosen at setup.
-    pub fn advance(&mut self, steps: u64) -> Result<(), Abort> {
-        let _ftz = FlushDenormals::new();
-        let v = self.variant;
-        macro_rules! go {
-            ($s:ty) => {
-                match (v.shear, v.obstacle) {
-                    (true, true) => self.advance_impl::<$s, true, true>(steps),
-                    (true, false) => self.advance_impl::<$s, true, false>(steps),
-                    (false, true) => self.advance_impl::<$s, false, true>(steps),
-                    (false, false) => self.advance_impl::<$s, false, false>(steps),
-                }
-            };
-        }
-        match v.scheme {
-            Scheme::Gear6 => go!(G6),
-            Scheme::Gear5 => go!(G5),
-            Scheme::Verlet => go!(Vv),
-        }
-    }
-
-    /// The step loop of one variant: predict, rebuild the list if a disc moved by half the
-    /// skin, evaluate forces, correct, book the energy, check the overlap guard.
-    fn advance_impl<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
-        &mut self,
-        steps: u64,
-    ) -> Result<(), Abort> {
-        let gravity_r2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
-        let overlap_limit = self.protocol.guards.max_overlap_fraction;
-        let max_drift_sq = 0.25 * self.list_geometry.skin * self.list_geometry.skin;
-        for _ in 0..steps {
-            let moved = predict_both::<S>(
-                &mut self.xs,
-                &mut self.zs,
-                &self.list.x_ref,
-                &self.list.z_ref,
-                max_drift_sq,
-            );
-            if moved {
-                self.rebuild_list()?;
-            }
-            let t = self.forces::<SHEAR, OBSTACLE>();
-            correct_both::<S>(
-                &mut self.xs,
-                &mut self.zs,
-                &self.fx,
-                &self.fz,
-                &self.half_dt2_over_mass,
-                gravity_r2,
-            );
-            self.step += 1;
-            self.total_steps += 1;
-            self.ledger.add(&t);
-            self.last_tally = t;
-            self.max_overlap = self.max_overlap.max(t.max_overlap);
-            self.window_overlap = self.window_overlap.max(t.max_overlap);
-            // `!(a <= b)`: a NaN overlap aborts too.
-            if !(t.max_overlap <= overlap_limit) {
-                return Err(self.abort(
-                    AbortKind::Overlap {
-                        limit: overlap_limit,
-                    },
-                    Some(t.worst as usize),
-                    t.max_overlap,
-                ));
-            }
-        }
-        Ok(())
     }
 
     /// Check velocities and the energy balance; returns the relative residual.

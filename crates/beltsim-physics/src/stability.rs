@@ -59,8 +59,9 @@ pub fn max_stable_dt(scheme: Scheme, w: f64, gamma: f64) -> f64 {
     if rate <= 0.0 {
         return f64::INFINITY;
     }
-    // March out along the ray (w dt, gamma dt) from rate*dt = 1e-3 in 1% steps, then bisect.
-    let mut lo = 1e-3 / rate;
+    // March out along the ray (w dt, gamma dt) from rate*dt = 1e-2 (far inside every scheme's
+    // region: the narrowest bound, Gear 6 under pure damping, is 0.17) in 1% steps, then bisect.
+    let mut lo = 1e-2 / rate;
     let limit = 20.0 / rate;
     let mut hi = lo;
     while hi < limit {
@@ -223,6 +224,24 @@ pub struct Coordination {
     pub dashpots: f64,
 }
 
+/// [`max_stable_dt`] of the rays already marched for one scene: contact kinds often share one
+/// (every pair's pure-damping bound is the same), and each costs hundreds of eigenvalue
+/// problems.
+#[derive(Default)]
+struct Bounds(Vec<((u64, u64), f64)>);
+
+impl Bounds {
+    fn get(&mut self, scheme: Scheme, w: f64, gamma: f64) -> f64 {
+        let key = (w.to_bits(), gamma.to_bits());
+        if let Some(&(_, dt)) = self.0.iter().find(|(k, _)| *k == key) {
+            return dt;
+        }
+        let dt = max_stable_dt(scheme, w, gamma);
+        self.0.push((key, dt));
+        dt
+    }
+}
+
 fn case(
     name: String,
     w0: f64,
@@ -230,6 +249,7 @@ fn case(
     shear: f64,
     scheme: Scheme,
     coordination: Coordination,
+    bounds: &mut Bounds,
 ) -> ContactCase {
     let wd2 = w0 * w0 - 0.25 * damping * damping;
     let contact_time_s = (wd2 > 0.0).then(|| std::f64::consts::PI / wd2.sqrt());
@@ -237,10 +257,10 @@ fn case(
     let c = coordination.contacts;
     let w_eff = w0 * c.sqrt();
     let g_max = damping.max(shear);
-    let combined = max_stable_dt(scheme, w_eff, c * g_max);
+    let combined = bounds.get(scheme, w_eff, c * g_max);
     // Pure damping: the dashpots of several contacts on one disc add their rates (normal and
     // shear alike act on the whole relative velocity); a spring does not relax this bound.
-    let damped = max_stable_dt(scheme, 0.0, coordination.dashpots * g_max);
+    let damped = bounds.get(scheme, 0.0, coordination.dashpots * g_max);
     let (max_stable_dt_s, bound) = if damped < combined {
         (damped, "damping")
     } else {
@@ -274,6 +294,7 @@ pub fn contact_cases(
         ("d_max", model.diameter_max_m),
     ];
     let mut out = Vec::new();
+    let mut bounds = Bounds::default();
     for (a, (na, da)) in d.iter().enumerate() {
         for (nb, db) in d.iter().skip(a) {
             let meff = effective_mass(model.mass_of(*da), Some(model.mass_of(*db)));
@@ -285,6 +306,7 @@ pub fn contact_cases(
                 gs,
                 scheme,
                 coordination,
+                &mut bounds,
             ));
         }
     }
@@ -299,6 +321,7 @@ pub fn contact_cases(
                 gs * ratio,
                 scheme,
                 coordination,
+                &mut bounds,
             ));
         }
     };

@@ -29,6 +29,25 @@ fn random_config(seed: u64, n: usize, width_d: f64, height_d: f64) -> Config {
     c
 }
 
+/// Masses `(d/<d>)^2` (in `<m>`).
+fn masses(c: &Config) -> Vec<f64> {
+    c.radius.iter().map(|r| (2.0 * r / D).powi(2)).collect()
+}
+
+/// `r_i + r_j` and `m_i m_j / (m_i + m_j)` of each pair, as the list keeps them.
+fn pair_constants(i: &[u32], j: &[u32], radius: &[f64], mass: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    i.iter()
+        .zip(j)
+        .map(|(&a, &b)| {
+            let (a, b) = (a as usize, b as usize);
+            (
+                radius[a] + radius[b],
+                mass[a] * mass[b] / (mass[a] + mass[b]),
+            )
+        })
+        .unzip()
+}
+
 fn brute_pairs(c: &Config, extra: f64) -> Vec<(u32, u32)> {
     let n = c.x.len();
     let mut v = Vec::new();
@@ -54,11 +73,13 @@ fn list_contains_exactly_the_pairs_within_the_cutoff() {
     ] {
         let c = random_config(seed, n, w, h);
         let skin = 0.4 * D;
+        let mass = masses(&c);
         let mut list = VerletList::with_capacity(n);
         list.build(
             &c.x,
             &c.z,
             &c.radius,
+            &mass,
             &ListGeometry {
                 width: c.width,
                 skin,
@@ -94,7 +115,7 @@ fn forces_from_the_list_equal_brute_force() {
     let mut r = Rng::new(8);
     let vx: Vec<f64> = (0..n).map(|_| r.range(-1e-6, 1e-6)).collect();
     let vz: Vec<f64> = (0..n).map(|_| r.range(-1e-6, 1e-6)).collect();
-    let mass: Vec<f64> = c.radius.iter().map(|r| (2.0 * r / D).powi(2)).collect();
+    let mass = masses(&c);
     let inv_d: Vec<f64> = c.radius.iter().map(|r| 0.5 / r).collect();
     let meff_belt: Vec<f64> = mass.iter().map(|m| m / (m + 1.0)).collect();
     let p = ForceParams {
@@ -110,6 +131,7 @@ fn forces_from_the_list_equal_brute_force() {
         &c.x,
         &c.z,
         &c.radius,
+        &mass,
         &ListGeometry {
             width: c.width,
             skin: 0.4 * D,
@@ -120,7 +142,6 @@ fn forces_from_the_list_equal_brute_force() {
     let view = DiscView {
         radius: &c.radius,
         inv_diameter: &inv_d,
-        mass: &mass,
         meff_belt: &meff_belt,
         meff_obstacle: &meff_belt,
     };
@@ -144,6 +165,8 @@ fn forces_from_the_list_equal_brute_force() {
         kin,
         &list.pair_i,
         &list.pair_j,
+        &list.pair_sum,
+        &list.pair_meff,
         &[],
         &mut fx,
         &mut fz,
@@ -151,9 +174,22 @@ fn forces_from_the_list_equal_brute_force() {
     // Brute force: every pair.
     let all = brute_pairs(&c, 0.0);
     let (bi, bj): (Vec<u32>, Vec<u32>) = all.into_iter().unzip();
+    let (bs, bm) = pair_constants(&bi, &bj, &c.radius, &mass);
     let (mut gx, mut gz) = (vec![0.0; n], vec![0.0; n]);
-    let t_brute =
-        forces::evaluate::<true, false>(&p, belt, None, view, kin, &bi, &bj, &[], &mut gx, &mut gz);
+    let t_brute = forces::evaluate::<true, false>(
+        &p,
+        belt,
+        None,
+        view,
+        kin,
+        &bi,
+        &bj,
+        &bs,
+        &bm,
+        &[],
+        &mut gx,
+        &mut gz,
+    );
     let scale = fx.iter().chain(&fz).fold(0.0f64, |a, v| a.max(v.abs()));
     assert!(scale > 0.0);
     for i in 0..n {
@@ -173,6 +209,8 @@ fn forces_from_the_list_equal_brute_force() {
         kin,
         &bi,
         &bj,
+        &bs,
+        &bm,
         &[],
         &mut ax,
         &mut az,

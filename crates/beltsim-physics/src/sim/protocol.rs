@@ -1,6 +1,7 @@
-//! The run protocol on a [`Simulation`]: settle with the belt at rest, shake through the
-//! transient, average over the window in blocks of whole cycles, with samples, snapshots and
-//! one cycle of trajectories on the way, and what a run reports while it goes and at its end.
+//! The pieces of the run protocol on a [`Simulation`]: settling with the belt at rest, a sample
+//! of the averaging window, a snapshot, a trajectory frame, and what a run reports while it goes
+//! and at its end. The sequence (settle, shake through the transient, average in blocks of
+//! whole cycles) is the resumable [`Run`] of `sim/run.rs`.
 
 use serde::{Deserialize, Serialize};
 
@@ -87,16 +88,31 @@ impl Simulation {
     pub fn settle(&mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<SettleOutcome, Abort> {
         self.phase = Phase::Settle;
         self.belt_on = false;
+        let mut since_report = 0;
+        loop {
+            if let Some(outcome) = self.settle_until_report(&mut since_report, observer)? {
+                return Ok(outcome);
+            }
+        }
+    }
+
+    /// Settle in chunks of a sampling interval until a progress report is due (about once per
+    /// belt cycle; `None`, a point where a run can be checkpointed) or settling has ended.
+    pub(super) fn settle_until_report(
+        &mut self,
+        since_report: &mut u64,
+        observer: &mut dyn FnMut(Event<'_>),
+    ) -> Result<Option<SettleOutcome>, Abort> {
         let chunk = (self.steps_per_cycle / self.protocol.samples_per_cycle.max(1)).max(1);
         let max_steps = (self.protocol.settle_max_s / self.dt).ceil() as u64;
-        let mut since_report = 0;
         loop {
             self.advance(chunk)?;
             self.check()?;
             let mean_sq_velocity = self.mean_sq_velocity();
-            since_report += chunk;
-            if since_report >= self.steps_per_cycle {
-                since_report = 0;
+            *since_report += chunk;
+            let report = *since_report >= self.steps_per_cycle;
+            if report {
+                *since_report = 0;
                 observer(Event::Progress(&Progress {
                     phase: Phase::Settle,
                     cycle: 0,
@@ -107,19 +123,26 @@ impl Simulation {
             }
             let settled = mean_sq_velocity < self.protocol.settle_threshold_m2_s2;
             if settled || self.step >= max_steps {
-                return Ok(SettleOutcome {
+                return Ok(Some(SettleOutcome {
                     settled,
                     steps: self.step,
                     time_s: self.time_s(),
                     mean_sq_velocity_m2_s2: mean_sq_velocity,
-                });
+                }));
+            }
+            if report {
+                return Ok(None);
             }
         }
     }
 
     /// Take a sample into `block` (in the averaging window) and `series`, after checking the
     /// guards.
-    fn sample(&mut self, block: Option<&mut Block>, series: &mut Series) -> Result<(), Abort> {
+    pub(super) fn sample(
+        &mut self,
+        block: Option<&mut Block>,
+        series: &mut Series,
+    ) -> Result<(), Abort> {
         let rel = self.check()?;
         let inv_dt = 1.0 / self.dt;
         let (_, belt_z) = self.belt_position();
@@ -165,7 +188,7 @@ impl Simulation {
     }
 
     /// Positions, velocities and diameters now, discs in their original order.
-    fn snapshot(&self, cycle: u64) -> Snapshot {
+    pub(super) fn snapshot(&self, cycle: u64) -> Snapshot {
         let n = self.n();
         let mut s = Snapshot {
             cycle,
@@ -191,7 +214,7 @@ impl Simulation {
     }
 
     /// Append the current (unwrapped) positions to `t`.
-    fn trajectory_frame(&self, t: &mut Trajectory) {
+    pub(super) fn trajectory_frame(&self, t: &mut Trajectory) {
         let n = self.n();
         let mut x = vec![0.0; n];
         let mut z = vec![0.0; n];
@@ -204,133 +227,5 @@ impl Simulation {
         t.belt_z_m.push(self.belt_position().1);
         t.x_m.push(x);
         t.z_m.push(z);
-    }
-
-    /// The whole protocol: settle, shake through the transient, average; `observer` hears of
-    /// progress about once per belt cycle and of each block when it is complete.
-    pub fn run(mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<RunOutput, Abort> {
-        let settle = self.settle(observer)?;
-        self.start_shaking();
-        if self.protocol.initial_vx_m_s != 0.0 {
-            let v = self.protocol.initial_vx_m_s * self.dt;
-            self.xs.r[1].iter_mut().for_each(|x| *x += v);
-            self.reset_ledger();
-        }
-        let p = self.protocol.clone();
-        let steps_per_cycle = self.steps_per_cycle;
-        let total_cycles = p.transient_cycles + p.average_cycles;
-        let samples = p.samples_per_cycle.clamp(1, steps_per_cycle);
-        let sample_offsets: Vec<u64> = (0..samples)
-            .map(|s| s * steps_per_cycle / samples)
-            .collect();
-        let trajectory_every = p
-            .recording
-            .trajectory_every_steps
-            .map(|e| e.clamp(1, steps_per_cycle));
-        let trajectory_cycle = total_cycles - 1;
-        let snapshot_cycles: Vec<u64> = if p.recording.snapshots == 0 || p.average_cycles == 0 {
-            Vec::new()
-        } else {
-            let s = u64::from(p.recording.snapshots).min(p.average_cycles);
-            let spacing = p.average_cycles / s;
-            (0..s)
-                .map(|k| total_cycles - 1 - (s - 1 - k) * spacing)
-                .collect()
-        };
-        let bins = p.recording.bin_count;
-        let mut series = Series::default();
-        let mut blocks = Vec::new();
-        let mut snapshots = Vec::new();
-        let mut trajectory = trajectory_every.map(|e| Trajectory {
-            every_steps: e,
-            ..Trajectory::default()
-        });
-        let mut block: Option<Block> = None;
-        let mut block_energy = (0.0, 0.0);
-
-        for cycle in 0..total_cycles {
-            let averaging = cycle >= p.transient_cycles;
-            if averaging && block.is_none() {
-                block = Some(Block::new(cycle, bins));
-                self.window_overlap = 0.0;
-                block_energy = (self.ledger.work, self.ledger.dissipated);
-                if cycle == p.transient_cycles {
-                    series.first_averaged = series.time_s.len();
-                }
-            }
-            observer(Event::Progress(&Progress {
-                phase: Phase::Shake,
-                cycle,
-                cycles_total: total_cycles,
-                time_s: self.time_s(),
-                mean_sq_velocity_m2_s2: self.mean_sq_velocity(),
-            }));
-            if snapshot_cycles.contains(&cycle) {
-                snapshots.push(self.snapshot(cycle));
-            }
-            // Events within the cycle: samples, and trajectory frames in the recorded cycle.
-            let base = cycle * steps_per_cycle;
-            let mut next_sample = 0;
-            let mut next_frame =
-                (cycle == trajectory_cycle && trajectory_every.is_some()).then_some(0);
-            loop {
-                let offset = self.step - base;
-                if next_sample < sample_offsets.len() && sample_offsets[next_sample] == offset {
-                    let b = if averaging { block.as_mut() } else { None };
-                    self.sample(b, &mut series)?;
-                    next_sample += 1;
-                }
-                if let (Some(frame), Some(traj), Some(e)) =
-                    (next_frame, trajectory.as_mut(), trajectory_every)
-                {
-                    if frame == offset {
-                        self.trajectory_frame(traj);
-                        next_frame = Some(frame + e).filter(|&v| v <= steps_per_cycle);
-                    }
-                }
-                if offset >= steps_per_cycle {
-                    break;
-                }
-                let mut next = steps_per_cycle;
-                if next_sample < sample_offsets.len() {
-                    next = next.min(sample_offsets[next_sample]);
-                }
-                if let Some(frame) = next_frame {
-                    next = next.min(frame);
-                }
-                self.advance(next - offset)?;
-            }
-            if let Some(b) = block.as_mut() {
-                b.cycles += 1;
-                if b.cycles == p.block_cycles || cycle + 1 == total_cycles {
-                    let mut done = block.take().unwrap_or_else(|| Block::new(cycle, bins));
-                    done.max_overlap = self.window_overlap;
-                    done.belt_work = self.ledger.work - block_energy.0;
-                    done.dissipated = self.ledger.dissipated - block_energy.1;
-                    blocks.push(done);
-                    if let Some(b) = blocks.last() {
-                        observer(Event::Block {
-                            index: blocks.len() - 1,
-                            block: b,
-                        });
-                    }
-                }
-            }
-        }
-        self.check()?;
-        Ok(RunOutput {
-            variant: self.variant,
-            dt_s: self.dt,
-            steps_per_cycle,
-            settle,
-            blocks,
-            series,
-            trajectory,
-            snapshots,
-            energy: self.ledger,
-            max_overlap: self.max_overlap,
-            list_builds: self.list.builds,
-            steps: self.total_steps,
-        })
     }
 }

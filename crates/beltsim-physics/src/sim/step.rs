@@ -1,0 +1,196 @@
+//! The step loop: predict, rebuild the neighbour list when a disc has moved by half the skin,
+//! evaluate forces, correct, book the energy, check the overlap guard; one monomorphised loop
+//! per variant (scheme, shear terms, obstacle), each built for three vector widths.
+//!
+//! The widths: x86-64's baseline SSE2 (2 doubles), AVX2 (4) and AVX-512 (8), chosen at run time
+//! from what the CPU has ([`Vectors`]). The loop's source is one; only the code generated for it
+//! differs. Every vectorised operation is element-wise (the predictor's and corrector's updates,
+//! the belt contacts), no sum is reassociated and no multiply-add fused, so every width computes
+//! the same operations in the same order and gives the same bits (a test runs each width the
+//! CPU has and compares).
+
+use super::Simulation;
+use crate::error::{Abort, AbortKind};
+use crate::fpu::FlushDenormals;
+use crate::integrator::{correct_both, correct_predict_both, predict_both, SchemeKind, Vv, G5, G6};
+use crate::model::Scheme;
+
+/// Vector width the step loop is built for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Vectors {
+    /// The x86-64 baseline (SSE2: 2 doubles), or the only build on other architectures.
+    Baseline,
+    /// AVX2: 4 doubles.
+    Avx2,
+    /// AVX-512F: 8 doubles.
+    Avx512,
+}
+
+impl Vectors {
+    /// The widest this CPU runs.
+    pub fn detect() -> Vectors {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                return Vectors::Avx512;
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                return Vectors::Avx2;
+            }
+        }
+        Vectors::Baseline
+    }
+
+    /// Every width this CPU runs, narrowest first.
+    pub fn available() -> Vec<Vectors> {
+        let widest = Vectors::detect();
+        [Vectors::Baseline, Vectors::Avx2, Vectors::Avx512]
+            .into_iter()
+            .filter(|&v| v <= widest)
+            .collect()
+    }
+}
+
+impl Simulation {
+    /// The vector width the step loop runs with (the widest the CPU has, unless forced).
+    pub fn vectors(&self) -> Vectors {
+        self.vectors
+    }
+
+    /// Run the step loop built for `v` (benchmarks and tests: the widths side by side); a width
+    /// the CPU does not run falls back to the widest it does.
+    pub fn force_vectors(&mut self, v: Vectors) {
+        self.vectors = v.min(Vectors::detect());
+    }
+
+    /// Advance by `steps` steps with the variant chosen at setup.
+    pub fn advance(&mut self, steps: u64) -> Result<(), Abort> {
+        let _ftz = FlushDenormals::new();
+        let v = self.variant;
+        macro_rules! go {
+            ($s:ty) => {
+                match (v.shear, v.obstacle) {
+                    (true, true) => self.advance_at::<$s, true, true>(steps),
+                    (true, false) => self.advance_at::<$s, true, false>(steps),
+                    (false, true) => self.advance_at::<$s, false, true>(steps),
+                    (false, false) => self.advance_at::<$s, false, false>(steps),
+                }
+            };
+        }
+        match v.scheme {
+            Scheme::Gear6 => go!(G6),
+            Scheme::Gear5 => go!(G5),
+            Scheme::Verlet => go!(Vv),
+        }
+    }
+
+    /// The step loop of one variant at the simulation's vector width.
+    #[allow(unsafe_code)]
+    #[inline(always)]
+    fn advance_at<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
+        &mut self,
+        steps: u64,
+    ) -> Result<(), Abort> {
+        #[cfg(target_arch = "x86_64")]
+        match self.vectors {
+            // SAFETY: `vectors` is at most `Vectors::detect()` (set by it at setup, clamped to it
+            // by `force_vectors`), so the CPU has the features these builds are compiled for.
+            Vectors::Avx512 => return unsafe { self.advance_avx512::<S, SHEAR, OBSTACLE>(steps) },
+            Vectors::Avx2 => return unsafe { self.advance_avx2::<S, SHEAR, OBSTACLE>(steps) },
+            Vectors::Baseline => {}
+        }
+        self.advance_impl::<S, SHEAR, OBSTACLE>(steps)
+    }
+
+    /// [`Self::advance_impl`] compiled for AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn advance_avx512<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
+        &mut self,
+        steps: u64,
+    ) -> Result<(), Abort> {
+        self.advance_impl::<S, SHEAR, OBSTACLE>(steps)
+    }
+
+    /// [`Self::advance_impl`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn advance_avx2<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
+        &mut self,
+        steps: u64,
+    ) -> Result<(), Abort> {
+        self.advance_impl::<S, SHEAR, OBSTACLE>(steps)
+    }
+
+    /// The step loop of one variant: predict, rebuild the list if a disc moved by half the
+    /// skin, evaluate forces, book the energy, check the overlap guard, correct. Between two
+    /// steps of one call the corrector of the first and the predictor of the second run as one
+    /// pass ([`correct_predict_both`]); a call starts with a predictor and ends with a
+    /// corrector, so that the state between calls is corrected, as observers expect.
+    #[inline(always)]
+    fn advance_impl<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
+        &mut self,
+        steps: u64,
+    ) -> Result<(), Abort> {
+        if steps == 0 {
+            return Ok(());
+        }
+        let gravity_r2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
+        let overlap_limit = self.protocol.guards.max_overlap_fraction;
+        let max_drift_sq = 0.25 * self.list_geometry.skin * self.list_geometry.skin;
+        let mut moved = predict_both::<S>(
+            &mut self.xs,
+            &mut self.zs,
+            &self.list.x_ref,
+            &self.list.z_ref,
+            max_drift_sq,
+        );
+        for k in 0..steps {
+            if moved {
+                self.rebuild_list()?;
+            }
+            let t = self.forces::<SHEAR, OBSTACLE>();
+            self.step += 1;
+            self.total_steps += 1;
+            self.ledger.add(&t);
+            self.last_tally = t;
+            self.max_overlap = self.max_overlap.max(t.max_overlap);
+            self.window_overlap = self.window_overlap.max(t.max_overlap);
+            // `!(a <= b)`: a NaN overlap aborts too.
+            let tripped = !(t.max_overlap <= overlap_limit);
+            if tripped || k + 1 == steps {
+                correct_both::<S>(
+                    &mut self.xs,
+                    &mut self.zs,
+                    &self.fx,
+                    &self.fz,
+                    &self.half_dt2_over_mass,
+                    gravity_r2,
+                );
+                if tripped {
+                    return Err(self.abort(
+                        AbortKind::Overlap {
+                            limit: overlap_limit,
+                        },
+                        Some(t.worst as usize),
+                        t.max_overlap,
+                    ));
+                }
+            } else {
+                moved = correct_predict_both::<S>(
+                    &mut self.xs,
+                    &mut self.zs,
+                    &self.fx,
+                    &self.fz,
+                    &self.half_dt2_over_mass,
+                    gravity_r2,
+                    &self.list.x_ref,
+                    &self.list.z_ref,
+                    max_drift_sq,
+                );
+            }
+        }
+        Ok(())
+    }
+}

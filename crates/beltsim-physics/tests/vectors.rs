@@ -1,0 +1,58 @@
+//! The step loop built for every vector width the CPU runs (baseline, AVX2, AVX-512) gives the
+//! same output to the bit: the widths change the code generated, not the operations or their
+//! order.
+
+use beltsim_physics::*;
+
+fn bytes<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    bincode::serde::encode_to_vec(v, bincode::config::standard()).expect("encode")
+}
+
+/// Run `m`, `p` at every width and check that the outputs agree; returns the widths tried.
+fn same_at_every_width(m: &Model, p: &Protocol) -> Vec<Vectors> {
+    let widths = Vectors::available();
+    let mut reference = None;
+    for &v in &widths {
+        let mut sim = Simulation::new(m.clone(), p.clone()).expect("setup");
+        sim.force_vectors(v);
+        assert_eq!(sim.vectors(), v);
+        let out = bytes(&sim.run(&mut |_| {}).expect("run"));
+        match &reference {
+            None => reference = Some(out),
+            Some(r) => assert!(*r == out, "{v:?} differs from {:?}", widths[0]),
+        }
+    }
+    widths
+}
+
+#[test]
+fn every_width_gives_the_same_bits_for_the_paper_scene() {
+    let m = Model::paper();
+    let mut p = Protocol::paper(&m);
+    p.settle_max_s = 0.2;
+    p.transient_cycles = 2;
+    p.average_cycles = 4;
+    let widths = same_at_every_width(&m, &p);
+    assert!(widths.contains(&Vectors::Baseline));
+    assert_eq!(widths.last().copied(), Some(Vectors::detect()));
+}
+
+#[test]
+fn every_width_gives_the_same_bits_with_an_obstacle_and_each_scheme() {
+    let mut m = Model::paper();
+    m.obstacle = Some(Obstacle {
+        diameter_m: 3.0 * m.mean_diameter_m,
+        x_m: 0.5 * m.width_m,
+        z_m: 2.0 * m.mean_diameter_m,
+        mass: ObstacleMass::Infinite,
+    });
+    m.contact.damping_shear_per_s = 0.0;
+    for scheme in [Scheme::Gear5, Scheme::Verlet] {
+        let mut p = Protocol::paper(&m);
+        p.scheme = scheme;
+        p.settle_max_s = 0.1;
+        p.transient_cycles = 1;
+        p.average_cycles = 2;
+        same_at_every_width(&m, &p);
+    }
+}
