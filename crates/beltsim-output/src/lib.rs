@@ -2,7 +2,7 @@
 //!
 //! Everything beltsim computes from finished runs and writes for people: the per-run figures
 //! every consumer reads the same way ([`run_metrics`]), run-one's summary and CSV files
-//! ([`summary`]), the run records a study's workers persist ([`record`]), the mergeable
+//! ([`summary`]), the run records a study's workers persist ([`record`]) and their checkpoints ([`checkpoint`]), the mergeable
 //! ensemble statistics of a point ([`point_stats`]), a study's results files ([`results`]),
 //! the partial aggregates of a study run in shares and their merge ([`partial`], [`merge`]),
 //! figures ([`plot`], [`figures`]), the study's self-contained HTML report ([`report`]), the Rerun recording ([`recorder`], [`study_log`]) and its viewer layout ([`blueprint`]), the
@@ -13,6 +13,7 @@
 
 pub mod atomic;
 pub mod blueprint;
+pub mod checkpoint;
 pub mod envelope;
 pub mod figures;
 pub mod merge;

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use beltsim_physics::{Block, RunOutput};
+use beltsim_physics::{Block, RunOutput, Stage};
 
 use serde::{Deserialize, Serialize};
 
@@ -17,10 +17,41 @@ use crate::atomic::write_atomic;
 use crate::envelope;
 use crate::run_metrics::{self, ProfileScale, SizeDraw};
 
-/// Format version of the run records: 4 since a record holds its size draw (the control
-/// variate); 3 sealed it with a checksum of its payload ([`crate::envelope`]); 2 added the
+/// Format version of the run records: 5 since a record lists its attempts and where each
+/// started (checkpoints); 4 added its size draw (the control variate); 3 sealed it with a checksum of its payload ([`crate::envelope`]); 2 added the
 /// energy ledger's largest kinetic energy.
-pub const RECORD_VERSION: u32 = 4;
+pub const RECORD_VERSION: u32 = 5;
+
+/// Where one attempt of a run started.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AttemptStart {
+    /// The stage it started from: `settling` at step 0 for an attempt from the beginning,
+    /// otherwise the stage of the checkpoint it continued.
+    pub from: Stage,
+    /// Steps of the run (settling and shaking) done before it started.
+    pub from_step: u64,
+}
+
+impl AttemptStart {
+    /// An attempt from the beginning.
+    pub const FRESH: AttemptStart = AttemptStart {
+        from: Stage::Settling { step: 0 },
+        from_step: 0,
+    };
+}
+
+impl std::fmt::Display for AttemptStart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.from {
+            _ if self.from_step == 0 => write!(f, "from the beginning"),
+            Stage::Settling { step } => write!(f, "from settling step {step}"),
+            Stage::Shaking { cycle } => {
+                write!(f, "from shaking cycle {cycle} (step {})", self.from_step)
+            }
+            Stage::Done => write!(f, "from the end (step {})", self.from_step),
+        }
+    }
+}
 
 /// What a worker persists.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -29,11 +60,16 @@ pub struct RunRecord {
     pub version: u32,
     /// The run.
     pub run: RunSpec,
-    /// Attempt that produced it (0 = first).
+    /// Attempt that produced it, counted in the invocation that ran it (0 = first).
     pub attempt: u32,
+    /// Every attempt of the run, in every invocation, oldest first, with where it started (the
+    /// beginning or a checkpoint); the last one produced the record.
+    pub attempts: Vec<AttemptStart>,
     /// The kernel's output.
     pub output: RunOutput,
-    /// Wall time of the run (s).
+    /// Wall time of the computation behind the record (s): summed over the attempts that
+    /// built on each other through checkpoints (what an attempt computed after its last
+    /// checkpoint and then lost is not in it).
     pub wall_time_s: f64,
     /// Profile bin width (m) and the periodic width (m), to normalise rho.
     pub bin_width_m: f64,
@@ -88,6 +124,19 @@ impl RunRecord {
             r.version
         );
         Ok(Some(r))
+    }
+
+    /// Whether `other` is this record's run with the same result to the bit: everything but
+    /// the bookkeeping of how it was computed (attempts and wall time) encodes to the same bytes.
+    pub fn same_run_as(&self, other: &RunRecord) -> Result<bool> {
+        let result = |r: &RunRecord| {
+            let mut r = r.clone();
+            r.attempt = 0;
+            r.attempts.clear();
+            r.wall_time_s = 0.0;
+            bincode::serde::encode_to_vec(&r, bincode::config::standard())
+        };
+        Ok(result(self)? == result(other)?)
     }
 
     /// The averaging window's totals (its blocks summed).
@@ -150,10 +199,8 @@ mod version_tests {
         bytes.extend([0u8; 16]);
         std::fs::write(&path, bytes).expect("write");
         let e = RunRecord::load(&dir, &run).expect_err("old record");
-        assert!(
-            format!("{e:#}").contains("format version 1; this beltsim reads version 4"),
-            "{e:#}"
-        );
+        let want = format!("format version 1; this beltsim reads version {RECORD_VERSION}");
+        assert!(format!("{e:#}").contains(&want), "{e:#}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -11,7 +11,7 @@ use beltsim_study::{Plan, RunSpec};
 
 use crate::atomic::write_atomic;
 use crate::point_stats::PointStats;
-use crate::record::RunRecord;
+use crate::record::{AttemptStart, RunRecord};
 use crate::tabular;
 
 /// One row of the results.
@@ -56,8 +56,13 @@ pub struct RunRow {
     pub point: u32,
     /// Seed.
     pub seed: u64,
-    /// Attempt that produced the record (0 = first).
+    /// Attempt that produced the record, counted in the invocation that ran it (0 = first).
     pub attempt: u32,
+    /// Every attempt of the run, oldest first, with where it started: `settling` at step 0
+    /// from the beginning, or the stage (`shaking` with the cycle) of the checkpoint it
+    /// continued. Its length is the number of attempts the run took.
+    #[serde(default)]
+    pub attempts: Vec<AttemptStart>,
     /// The run's own V_x (m/s) and its blocking error.
     #[serde(deserialize_with = "nan_if_null")]
     pub vx_m_s: f64,
@@ -149,6 +154,7 @@ pub fn collect_runs(
                     point: r.point,
                     seed: r.seed,
                     attempt: rec.attempt,
+                    attempts: rec.attempts.clone(),
                     vx_m_s: rec.vx_mean(),
                     vx_sem_m_s: rec.vx_sem_within(),
                     wall_time_s: rec.wall_time_s,

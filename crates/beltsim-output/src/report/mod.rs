@@ -328,7 +328,12 @@ fn figures(dir: &Path, plan: &Plan) -> Result<String> {
         .collect();
     stems.sort();
     stems.dedup();
-    let mut s = String::from("<h2 id=\"figures\">Figures</h2>\n");
+    let mut s = String::from(
+        "<h2 id=\"figures\">Figures</h2>\n<p>Each figure's title says which estimate its error \
+         bars show: the size-adjusted mean ± its standard error (<code>mean_cv ± sem_cv</code> \
+         of <code>results.csv</code>) when every point has three seeds or more, the plain mean \
+         ± its standard error across seeds (<code>mean ± sem</code>) otherwise.</p>\n",
+    );
     let order = |st: &str| {
         if st == "vx" {
             0
@@ -386,7 +391,11 @@ fn notes(dir: &Path, run: u32) -> Option<String> {
 /// Failed, retried and missing runs with their reasons, and every run's figures.
 fn runs(dir: &Path, res: &Results) -> String {
     let mut s = String::from("<h2 id=\"runs\">Runs</h2>\n");
-    let retried: Vec<_> = res.runs.iter().filter(|r| r.attempt > 0).collect();
+    let retried: Vec<_> = res
+        .runs
+        .iter()
+        .filter(|r| r.attempt > 0 || r.attempts.len() > 1)
+        .collect();
     let _ = writeln!(
         s,
         "<p>{} runs finished, {} failed, {} missing, {} needed a retry.</p>",
@@ -410,16 +419,18 @@ fn runs(dir: &Path, res: &Results) -> String {
         let rows: Vec<Vec<String>> = retried
             .iter()
             .map(|r| {
+                let starts: Vec<String> = r.attempts.iter().map(|a| a.to_string()).collect();
                 vec![
                     r.run.to_string(),
-                    r.attempt.to_string(),
+                    r.attempts.len().max(r.attempt as usize + 1).to_string(),
+                    starts.join("; "),
                     notes(dir, r.run).unwrap_or_default(),
                 ]
             })
             .collect();
         s += &table(
             "retried-runs",
-            &["run", "attempts before success", "earlier attempts"],
+            &["run", "attempts", "each started", "earlier attempts"],
             &rows,
         );
     }
