@@ -7,10 +7,13 @@
 #      the bit, as a local run of the same study, with its plots and study.rrd;
 #   2. a failed array task (one task of 3 cancelled before it runs) is reported by the aggregate
 #      job (missing runs by task, exit code 3), and `beltsim run --resume DIR --launcher slurm`
-#      resubmits that task alone and finishes the study, again equal to the local run.
+#      resubmits that task alone and finishes the study, again equal to the local run;
+#   3. array tasks with a time limit (1 minute) shorter than their runs (about 100 s) are
+#      signalled, their workers save checkpoints, and `--resume DIR --launcher slurm` continues
+#      every run from its checkpoint to the results of a local run, to the bit.
 # If Slurm cannot start here, it fails loudly with the daemons' logs: it never passes by skipping.
 # Stops the daemons it started and removes its slurm.conf at the end. Run from anywhere, as root;
-# about a minute.
+# about five minutes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -36,7 +39,9 @@ if pgrep -x slurmctld >/dev/null || pgrep -x slurmd >/dev/null; then
 fi
 
 cargo build --locked --quiet
-exe="$(pwd)/${CARGO_TARGET_DIR:-target}/debug/beltsim"
+target_dir=${CARGO_TARGET_DIR:-target}
+[[ $target_dir = /* ]] || target_dir="$(pwd)/$target_dir"
+exe="$target_dir/debug/beltsim"
 [ -x "$exe" ] || die "no beltsim binary at $exe"
 
 work=$(mktemp -d /tmp/beltsim-slurm-test.XXXXXX)
@@ -136,8 +141,9 @@ study=(configs/quickstart.toml --profile quick)
 echo "== local run"
 "$exe" run "${study[@]}" --out "$work/local" --jobs 2 --quiet
 
-compare() { # compare DIR: the results of DIR equal the local run's, to the bit
-    python3 - "$work/local" "$1" <<'EOF'
+compare() { # compare DIR [LOCAL]: the results of DIR equal the local run's (LOCAL, default
+    # $work/local), to the bit; per-run rows are compared but for wall time and attempts
+    python3 - "${2:-$work/local}" "$1" <<'EOF'
 import json, struct, sys
 from pathlib import Path
 a, b = (json.loads((Path(d) / "results.json").read_text()) for d in sys.argv[1:3])
@@ -158,7 +164,8 @@ for x, y in zip(a["rows"], b["rows"]):
             worst = max(worst, abs(u - v))
 if worst:
     sys.exit(f"results differ from the local run by up to {worst} ULP")
-strip = lambda runs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in runs]
+skip = ("wall_time_s", "attempt", "attempts")
+strip = lambda runs: [{k: v for k, v in r.items() if k not in skip} for r in runs]
 if strip(a["runs"]) != strip(b["runs"]):
     sys.exit("per-run rows differ from the local run")
 if b["missing_runs"] or b["failed_runs"]:
@@ -214,4 +221,44 @@ timeout 600 "$exe" run --resume "$out" --launcher slurm --wait --quiet ||
 python3 -c 'import json,sys; s=json.load(open(sys.argv[1]))["submissions"][-1]; assert s["array_tasks"]==[1], s; print("ok: the resume resubmitted task 1 only")' "$out/slurm/jobs.json" ||
     die "the resume did not resubmit task 1 alone"
 compare "$out" || die "the resumed Slurm study's results differ from the local run's"
-loud "passed: Slurm studies equal the local run"
+
+# --- a time limit shorter than the runs: signalled, checkpointed, resumed to the same bits ----
+echo "== a task past its time limit saves checkpoints; --resume --launcher slurm continues them"
+# Two runs of the paper's scene of about 100 s each (one per task, one CPU each); the tasks get
+# 1 minute and SIGTERM 30 s before it (Slurm may send it up to a minute early, and at the limit
+# it sends SIGTERM to every process of the job anyway).
+cat >"$work/long.toml" <<EOF
+[study]
+name = "long"
+scene = "$PWD/configs/paper/scenes/default.toml"
+seeds = 2
+set = ["protocol.transient_cycles=2", "protocol.average_cycles=14000", "output.bin_count=15"]
+EOF
+echo "-- a local run of the same study (about 100 s)"
+"$exe" run "$work/long.toml" --out "$work/long-local" --jobs 2 --quiet
+out="$work/long"
+timeout 600 "$exe" run "$work/long.toml" --out "$out" --launcher slurm --tasks 2 --wait --quiet \
+    --sbatch-arg=--time=1 --sbatch-arg=--signal=B:TERM@30 || true
+cat "$out"/slurm/task-*.log
+grep -q "SIGTERM: the workers save a checkpoint and stop" "$out"/slurm/task-*.log ||
+    die "no task was signalled before its time limit"
+grep -q "checkpoint saved; the run continues from shaking cycle" "$out"/slurm/task-*.log ||
+    die "the workers did not report their checkpoints"
+for r in 0 1; do
+    [ ! -e "$out/runs/run-0000$r.bin" ] || die "run $r ended inside the time limit: make the runs longer"
+    [ -s "$out/runs/run-0000$r.ckpt" ] || die "run $r left no checkpoint"
+done
+timeout 600 "$exe" run --resume "$out" --launcher slurm --wait --quiet ||
+    { tail -n 20 "$out"/slurm/*.log >&2 || true; die "the resumed Slurm study failed"; }
+compare "$out" "$work/long-local" || die "the resumed study differs from the local run"
+python3 - "$out" <<'EOF' || die "results.json does not tell the attempts"
+import json, sys
+r = json.load(open(sys.argv[1] + "/results.json"))
+for run in r["runs"]:
+    a = run["attempts"]
+    assert len(a) == 2 and a[0]["from_step"] == 0, a
+    assert a[1]["from"]["shaking"]["cycle"] > 0, a
+    print(f"ok: run {run['run']}: 2 attempts, the second from shaking cycle {a[1]['from']['shaking']['cycle']}")
+EOF
+[ ! -e "$out/runs/run-00000.ckpt" ] || die "a finished run kept its checkpoint"
+loud "passed: Slurm studies equal the local run, also across a time limit"

@@ -1,5 +1,6 @@
-//! `beltsim bench --telemetry` and `--scaling`: the cost of the telemetry to a worker, the
-//! aggregator's message rate, and the throughput of two workers against one.
+//! `beltsim bench --telemetry`, `--scaling` and `--checkpoint`: the cost of the telemetry to a
+//! worker, the aggregator's message rate, the throughput of two workers against one, and what a
+//! worker's checkpoints cost.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -10,7 +11,10 @@ use beltsim_output::recorder::Recorder;
 use beltsim_study::Plan;
 
 use crate::live::Live;
-use beltsim_physics::{Model, Protocol, Simulation};
+use beltsim_output::checkpoint::{scene_identity, Checkpoint};
+use beltsim_physics::{Model, Protocol, Run, Simulation, Stage};
+use beltsim_study::plan::DEFAULT_CHECKPOINT_EVERY_S;
+use beltsim_study::RunSpec;
 use beltsim_telemetry::{Capacity, Header, Owner, Receiver, Sender, KIND_BLOCK};
 use serde::Serialize;
 
@@ -195,8 +199,107 @@ pub fn scaling(quick: bool) -> Result<ScalingFigures> {
     })
 }
 
-/// `bench --telemetry` / `--scaling`.
-pub fn run_ensemble(json: bool, quick: bool, telemetry: bool, scaling: bool) -> Result<()> {
+/// Figures of the checkpoint benchmark, for one system.
+#[derive(Debug, Serialize)]
+pub struct CheckpointFigures {
+    /// Discs.
+    pub n: usize,
+    /// Shaking cycle at which the checkpoint was taken (its series hold every sample so far).
+    pub cycle: u64,
+    /// Size of the checkpoint file (bytes).
+    pub bytes: usize,
+    /// One checkpoint: the state copied, encoded, sealed, written and synced (ms, median).
+    pub write_ms: f64,
+    /// One belt cycle of the run (ms).
+    pub cycle_ms: f64,
+    /// Share of a run's time spent on checkpoints at the default interval.
+    pub share_at_default: f64,
+    /// The default interval (s).
+    pub every_s: f64,
+}
+
+/// The cost of a worker's checkpoints: the paper's scene (N = 200) checkpointed at its last
+/// boundary, where the series are longest, and N = 20000 (L = 2000 `<d>`) after a few cycles.
+pub fn checkpoint(quick: bool) -> Result<Vec<CheckpointFigures>> {
+    let dir = std::env::temp_dir().join(format!("beltsim-bench-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let mut out = Vec::new();
+    let cases: [(usize, u64); 2] = if quick {
+        [(200, 4), (2000, 2)]
+    } else {
+        [(200, 89), (20000, 3)]
+    };
+    for (n, at) in cases {
+        let mut m = Model::paper();
+        m.count = n;
+        m.width_m = n as f64 / 10.0 * m.mean_diameter_m;
+        let p = Protocol::paper(&m);
+        let spec = RunSpec {
+            id: 0,
+            point: 0,
+            seed: p.seed,
+        };
+        let scene = scene_identity(&m, &p)?;
+        let mut run = Run::new(Simulation::new(m, p).context("bench scene")?);
+        let mut cycle_s = Vec::new();
+        loop {
+            let t = Instant::now();
+            let stage = run.proceed(&mut |_| {})?;
+            if let Stage::Shaking { cycle } = stage {
+                if cycle > 0 {
+                    cycle_s.push(t.elapsed().as_secs_f64());
+                }
+                if cycle >= at {
+                    break;
+                }
+            }
+        }
+        let mut times = Vec::new();
+        let mut bytes = 0;
+        for _ in 0..5 {
+            let t = Instant::now();
+            let c = Checkpoint::new(spec.clone(), scene.clone(), 0.0, run.checkpoint());
+            bytes = c.save(&dir)?;
+            times.push(t.elapsed().as_secs_f64());
+        }
+        let write_s = median(&mut times);
+        let every_s = DEFAULT_CHECKPOINT_EVERY_S;
+        out.push(CheckpointFigures {
+            n,
+            cycle: at,
+            bytes,
+            write_ms: 1e3 * write_s,
+            cycle_ms: 1e3 * median(&mut cycle_s),
+            share_at_default: write_s / (every_s + write_s),
+            every_s,
+        });
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(out)
+}
+
+/// Which of the process benchmarks to run.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Which {
+    /// `--telemetry`.
+    pub telemetry: bool,
+    /// `--scaling`.
+    pub scaling: bool,
+    /// `--checkpoint`.
+    pub checkpoint: bool,
+}
+
+/// `bench --telemetry` / `--scaling` / `--checkpoint`.
+pub fn run_ensemble(json: bool, quick: bool, which: Which) -> Result<()> {
+    let Which {
+        telemetry,
+        scaling,
+        checkpoint,
+    } = which;
     let mut out = serde_json::Map::new();
     if telemetry {
         let t = crate::bench::telemetry(quick)?;
@@ -224,6 +327,25 @@ pub fn run_ensemble(json: bool, quick: bool, telemetry: bool, scaling: bool) -> 
             );
         }
         out.insert("scaling".into(), serde_json::to_value(&s)?);
+    }
+    if checkpoint {
+        let figures = crate::bench::checkpoint(quick)?;
+        if !json {
+            for c in &figures {
+                println!(
+                    "checkpoint: N = {}, at cycle {}: {:.1} kB written in {:.2} ms (a cycle takes \
+                     {:.2} ms); every {} s that is {:.4}% of the run's time",
+                    c.n,
+                    c.cycle,
+                    c.bytes as f64 / 1e3,
+                    c.write_ms,
+                    c.cycle_ms,
+                    c.every_s,
+                    100.0 * c.share_at_default
+                );
+            }
+        }
+        out.insert("checkpoint".into(), serde_json::to_value(&figures)?);
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&out)?);

@@ -1,6 +1,8 @@
 //! The coordinator: expands a study, creates its telemetry services, starts the aggregator and
 //! the workers (at most `jobs` at once), supervises them (retries crashed runs with the same
-//! seed), and ends the study. `--resume DIR` runs only what has no record yet.
+//! seed, from the run's last checkpoint), and ends the study. On SIGTERM or SIGINT it asks its
+//! workers to save a checkpoint and stop, waits for them, and ends with the signal's exit code.
+//! `--resume DIR` runs only what has no record yet, each run from its checkpoint if it has one.
 
 use std::collections::VecDeque;
 use std::io::Write;
@@ -11,11 +13,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use beltsim_output::atomic::write_atomic;
+use beltsim_output::checkpoint;
 use beltsim_output::partial::{self, Partial};
 use beltsim_output::record::{failure_path, record_path, RunRecord};
 use beltsim_output::results::{self, Results};
 use beltsim_study::in_share;
-use beltsim_telemetry::{any_alive, remove_leftovers, remove_stale, Capacity, Owner, StopSignal};
+use beltsim_study::Plan;
+use beltsim_telemetry::{
+    any_alive, ask_to_stop, remove_leftovers, remove_stale, Capacity, Owner, StopSignal,
+};
 
 use crate::adaptive::Adaptive;
 use crate::aggregator;
@@ -23,7 +29,7 @@ use crate::command::{Command, Report};
 use crate::error::{RunError, RunResult};
 use crate::folder::{lock_folder, old_alive, prepare, unique_tag, TelemetryInfo};
 pub use crate::options::RunArgs;
-use crate::supervise::{start_aggregator, Worker};
+use crate::supervise::{start_aggregator, Aggregator, Worker};
 use crate::worker::EXIT_ABORTED;
 
 /// Outcome of a study.
@@ -57,6 +63,51 @@ fn note_attempt(dir: &Path, run: u32, attempt: u32, why: &str) {
     if let Err(e) = written {
         eprintln!("warning: cannot write {}: {e}", path.display());
     }
+}
+
+/// How long a worker asked to stop (SIGTERM) has to save its checkpoint and exit before it is
+/// killed: well inside Slurm's default 30 s between a time limit's SIGTERM and its SIGKILL.
+const STOP_GRACE: Duration = Duration::from_secs(20);
+
+/// Whether a worker exited because SIGTERM or SIGINT asked it to (after its checkpoint).
+fn stopped_by_signal(status: ExitStatus) -> bool {
+    [StopSignal::Terminate, StopSignal::Interrupt]
+        .iter()
+        .any(|s| status.code() == Some(i32::from(s.exit_code())))
+}
+
+/// Ask a worker to stop (SIGTERM: it saves a checkpoint at its run's next boundary and exits),
+/// wait for it at most [`STOP_GRACE`], kill it past that, and note how its attempt ended.
+fn stop_worker(w: &mut Worker, dir: &Path, plan: &Plan, sig: StopSignal, agg: &mut Aggregator) {
+    // An error means that it has ended already; `try_wait` below reaps it.
+    let _ = ask_to_stop(w.child.id());
+    let deadline = Instant::now() + STOP_GRACE;
+    let status = loop {
+        match w.child.try_wait() {
+            Ok(Some(status)) => break Some(status),
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(POLL),
+            _ => break None,
+        }
+    };
+    let spec = &plan.runs[w.run as usize];
+    let why = match status {
+        Some(s) if s.success() && matches!(RunRecord::load(dir, spec), Ok(Some(_))) => {
+            agg.tell(Command::Finished { run: w.run });
+            return;
+        }
+        Some(s) => format!(
+            "stopped by {} ({s}); its checkpoint continues it",
+            sig.name()
+        ),
+        None => {
+            let _ = w.kill();
+            format!(
+                "did not stop within {} s of SIGTERM and was killed; it continues from its last checkpoint",
+                STOP_GRACE.as_secs()
+            )
+        }
+    };
+    note_attempt(dir, w.run, w.attempt, &why);
 }
 
 /// Run a study to its end.
@@ -104,7 +155,8 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
             continue;
         }
         match RunRecord::load(&dir, r) {
-            Ok(Some(_)) => {}
+            // A worker killed after its record and before it removed its checkpoint left it.
+            Ok(Some(_)) => checkpoint::remove(&dir, r.id),
             Ok(None) => {
                 queue.push_back((r.id, 0));
                 adaptive.outstanding[r.point as usize] += 1;
@@ -206,6 +258,19 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
             } else if stalled.is_none() && status.code() == Some(EXIT_ABORTED) {
                 failed.push(run);
                 agg.tell(Command::Failed { run });
+            } else if stalled.is_none() && stopped_by_signal(status) {
+                // Asked to stop from outside (a scheduler signals every process of a job): it
+                // saved a checkpoint; that is no failure of the run, so it costs no retry. If the
+                // study itself is being stopped, the next look at the signals sees it.
+                owner.cleanup_dead();
+                note_attempt(
+                    &dir,
+                    run,
+                    attempt,
+                    &format!("stopped by a signal ({status}); continued from its checkpoint"),
+                );
+                queue.push_front((run, attempt + 1));
+                done = false;
             } else {
                 owner.cleanup_dead();
                 let why = stalled.unwrap_or_else(|| format!("worker ended with {status}"));
@@ -249,12 +314,12 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
     let interrupted = stop.is_some();
     if let Some(sig) = stop {
         eprintln!(
-            "{}: stopping the workers; `beltsim run --resume {}` finishes the study",
+            "{}: the workers save a checkpoint and stop; `beltsim run --resume {}` continues the study",
             sig.name(),
             dir.display()
         );
         for w in &mut running {
-            let _ = w.kill();
+            stop_worker(w, &dir, &plan, sig, &mut agg);
         }
         owner.cleanup_dead();
     }

@@ -35,6 +35,11 @@ use crate::options::RunArgs;
 /// Folder of the job scripts, `jobs.json` and the jobs' logs, in a study's output folder.
 pub const SLURM_DIR: &str = "slurm";
 
+/// Seconds before an array task's time limit at which Slurm sends its coordinator SIGTERM
+/// (`--signal=B:TERM@90`; Slurm may send it up to a minute earlier): time for the workers to
+/// save their checkpoints and for the coordinator to end before the limit.
+pub const SIGNAL_LEAD_S: u32 = 90;
+
 /// Array tasks of a new submission without `--tasks` (at most one per run).
 pub const DEFAULT_TASKS: u32 = 4;
 
@@ -296,19 +301,24 @@ fn submit_prepared(dir: PathBuf, plan: Plan, slurm: &SlurmArgs) -> Result<Submit
             dir = q(&dir),
         ),
     )?;
-    let common = |name: String, log: &str| -> Vec<String> {
+    // The user's arguments come last, so that they override these (sbatch takes the last).
+    let common = |name: String, log: &str, ours: &[String]| -> Vec<String> {
         let mut a = vec![
             format!("--job-name={name}"),
             format!("--chdir={}", dir.display()),
             format!("--output={}", sdir.join(log).display()),
         ];
+        a.extend(ours.iter().cloned());
         a.extend(slurm.sbatch_args.iter().cloned());
         a
     };
     let array_job = if todo.is_empty() {
         None
     } else {
-        let mut a = common(format!("beltsim-{}", plan.name), "task-%A_%a.log");
+        // Ahead of a time limit, SIGTERM to the task's coordinator (the batch shell: the script
+        // `exec`s it), whose workers save their checkpoints; `--resume` continues them.
+        let signal = [format!("--signal=B:TERM@{SIGNAL_LEAD_S}")];
+        let mut a = common(format!("beltsim-{}", plan.name), "task-%A_%a.log", &signal);
         a.push(format!("--array={}", array_spec(&todo)));
         a.push("--requeue".into());
         a.push(array_sh.display().to_string());
@@ -317,6 +327,7 @@ fn submit_prepared(dir: PathBuf, plan: Plan, slurm: &SlurmArgs) -> Result<Submit
     let mut a = common(
         format!("beltsim-{}-aggregate", plan.name),
         "aggregate-%j.log",
+        &[],
     );
     if let Some(id) = &array_job {
         a.push(format!("--dependency=afterany:{id}"));

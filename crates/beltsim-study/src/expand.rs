@@ -6,8 +6,8 @@ use std::path::Path;
 use beltsim_scene::{Scene, SceneError};
 
 use crate::plan::{
-    describe, Plan, Point, RunSpec, MIN_DEFAULT_STALL_TIMEOUT_S, STALL_INTERVALS,
-    STALL_PARTICLE_STEPS_PER_S,
+    describe, Plan, Point, RunSpec, DEFAULT_CHECKPOINT_EVERY_S, MIN_DEFAULT_STALL_TIMEOUT_S,
+    STALL_INTERVALS, STALL_PARTICLE_STEPS_PER_S,
 };
 use crate::schema::{Axis, StudyFile, Target};
 
@@ -277,6 +277,15 @@ impl Plan {
                 ));
             }
         }
+        if let Some(t) = sf.study.checkpoint_every_s {
+            if !(t == 0.0 || (t.is_finite() && (0.01..=1e6).contains(&t))) {
+                return Err(err(
+                    path,
+                    "study.checkpoint_every_s",
+                    format!("must be 0 (no timer) or lie in 0.01..=1e6 s, got {t}"),
+                ));
+            }
+        }
         if sf.study.publish_every_cycles == 0 {
             return Err(err(
                 path,
@@ -427,6 +436,10 @@ impl Plan {
                 .study
                 .stall_timeout_s
                 .unwrap_or((STALL_INTERVALS * slowest_interval_s).max(MIN_DEFAULT_STALL_TIMEOUT_S)),
+            checkpoint_every_s: sf
+                .study
+                .checkpoint_every_s
+                .unwrap_or(DEFAULT_CHECKPOINT_EVERY_S),
             points,
             runs,
             bins,

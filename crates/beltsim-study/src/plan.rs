@@ -61,6 +61,10 @@ pub struct Plan {
     /// before the watchdog).
     #[serde(default = "default_stall_timeout")]
     pub stall_timeout_s: f64,
+    /// Wall time between two checkpoints of a run (s; 0: none on a timer); the study's
+    /// `checkpoint_every_s`, default [`DEFAULT_CHECKPOINT_EVERY_S`].
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every_s: f64,
     /// Grid points.
     pub points: Vec<Point>,
     /// Runs, point-major.
@@ -83,6 +87,13 @@ fn one() -> f64 {
 
 fn default_stall_timeout() -> f64 {
     600.0
+}
+
+/// Default wall time between two checkpoints of a run (s).
+pub const DEFAULT_CHECKPOINT_EVERY_S: f64 = 300.0;
+
+fn default_checkpoint_every() -> f64 {
+    DEFAULT_CHECKPOINT_EVERY_S
 }
 
 /// The smallest default of the watchdog's timeout (s).
@@ -124,6 +135,7 @@ impl Plan {
             retries: 0,
             publish_every_cycles: 1,
             stall_timeout_s: MIN_DEFAULT_STALL_TIMEOUT_S,
+            checkpoint_every_s: DEFAULT_CHECKPOINT_EVERY_S,
             points: vec![Point {
                 index: 0,
                 coords: vec![],

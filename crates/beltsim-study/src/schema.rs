@@ -49,6 +49,12 @@ pub struct StudyMeta {
     /// a loaded machine never trips it.
     #[serde(default)]
     pub stall_timeout_s: Option<f64>,
+    /// Wall time between two checkpoints of a run (s): a worker saves its run's whole state this
+    /// often, and a retried or resumed run continues from its last checkpoint. 0: none on a
+    /// timer. Either way a worker asked to stop (SIGTERM, SIGINT) saves one before it exits.
+    /// Valid: 0, or 0.01 to 1e6 s. Default 300: a run shorter than five minutes writes none.
+    #[serde(default)]
+    pub checkpoint_every_s: Option<f64>,
     /// Free text.
     #[serde(default)]
     pub description: String,

@@ -25,7 +25,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
+use iceoryx2_bb_posix::process::{Process, ProcessId};
+use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, Signal, SignalHandler};
 
 /// Version of the wire format; a message of another version is dropped and counted.
 pub const WIRE_VERSION: u32 = 1;
@@ -195,6 +196,33 @@ impl StopSignal {
     }
 }
 
+/// The termination signal (SIGINT or SIGTERM) received since the last call, if any. The first
+/// call installs iceoryx2's handler, which records these signals instead of letting them end
+/// the process: a process that wants to stop cleanly calls this once before its work and then
+/// at the points where it can stop.
+pub fn stop_requested() -> Option<StopSignal> {
+    match SignalHandler::last_signal() {
+        Some(NonFatalFetchableSignal::Interrupt) => Some(StopSignal::Interrupt),
+        Some(NonFatalFetchableSignal::Terminate) => Some(StopSignal::Terminate),
+        _ => None,
+    }
+}
+
+/// Ask process `pid` (a child not yet reaped, so that the id cannot have been reused) to stop,
+/// with SIGTERM.
+pub fn ask_to_stop(pid: u32) -> Result<(), TelemetryError> {
+    let pid = i32::try_from(pid).map_err(|_| TelemetryError::Ipc {
+        what: "signal a process",
+        detail: format!("process id {pid} out of range"),
+    })?;
+    Process::from_pid(ProcessId::new(pid))
+        .send_signal(Signal::Terminate)
+        .map_err(|e| TelemetryError::Ipc {
+            what: "signal a process",
+            detail: format!("{e:?}"),
+        })
+}
+
 /// The coordinator's handle: it creates the services and keeps them alive for the study.
 #[derive(Debug)]
 pub struct Owner {
@@ -242,11 +270,7 @@ impl Owner {
     /// The termination signal received since the last call, if any (SIGINT or SIGTERM: the
     /// study should stop). iceoryx2's signal handler, installed with the node, records it.
     pub fn stop_requested(&self) -> Option<StopSignal> {
-        match SignalHandler::last_signal() {
-            Some(NonFatalFetchableSignal::Interrupt) => Some(StopSignal::Interrupt),
-            Some(NonFatalFetchableSignal::Terminate) => Some(StopSignal::Terminate),
-            _ => None,
-        }
+        stop_requested()
     }
 
     /// Remove the resources of dead nodes of this study (a killed worker's); returns how many.

@@ -131,6 +131,10 @@ enum Command {
         /// Measure a study with one worker against two.
         #[arg(long)]
         scaling: bool,
+        /// Measure what a worker's checkpoints cost (size, write time, share of a run's time
+        /// at the default interval).
+        #[arg(long)]
+        checkpoint: bool,
     },
 }
 
@@ -266,11 +270,15 @@ fn main() -> ExitCode {
             filter,
             telemetry,
             scaling,
+            checkpoint,
         } => {
-            if telemetry || scaling {
-                internal(beltsim_runner::bench::run_ensemble(
-                    json, quick, telemetry, scaling,
-                ))
+            if telemetry || scaling || checkpoint {
+                let which = beltsim_runner::bench::Which {
+                    telemetry,
+                    scaling,
+                    checkpoint,
+                };
+                internal(beltsim_runner::bench::run_ensemble(json, quick, which))
             } else {
                 internal(beltsim_analysis::bench::run(json, quick, filter.as_deref()))
             }

@@ -62,6 +62,7 @@ fn record(plan: &Plan, r: &RunSpec, output: RunOutput) -> RunRecord {
         version: RECORD_VERSION,
         run: r.clone(),
         attempt: 0,
+        attempts: vec![],
         output,
         wall_time_s: 0.0,
         bin_width_m: p.recording.bin_width_m,
