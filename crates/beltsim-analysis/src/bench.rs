@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use beltsim_physics::{Model, Protocol, Scheme, Simulation};
+use beltsim_physics::{Model, Protocol, Scheme, Simulation, Vectors};
 use beltsim_stats::median;
 use serde::Serialize;
 
@@ -21,6 +21,8 @@ struct Case {
     shear: bool,
     /// Force (shear, obstacle) loops on, for the comparison with the stripped variant.
     force: Option<(bool, bool)>,
+    /// Force a vector width (default: the widest the CPU has).
+    vectors: Option<Vectors>,
 }
 
 /// One measured case.
@@ -31,6 +33,7 @@ pub struct Measurement {
     integrator: &'static str,
     shear_loop: bool,
     obstacle_loop: bool,
+    vectors: Vectors,
     particle_steps_per_s: f64,
     ns_per_particle_step: f64,
     steps_timed: u64,
@@ -54,6 +57,9 @@ fn setup(c: &Case, quick: bool) -> Result<Simulation> {
     sim.advance(2 * sim.steps_per_cycle()).context("warm-up")?;
     if let Some((s, o)) = c.force {
         sim.force_variant(s, o);
+    }
+    if let Some(v) = c.vectors {
+        sim.force_vectors(v);
     }
     Ok(sim)
 }
@@ -103,6 +109,7 @@ fn measure_group(cases: &[Case], quick: bool) -> Result<Vec<Measurement>> {
                 integrator: c.scheme.name(),
                 shear_loop: sim.variant().shear,
                 obstacle_loop: sim.variant().obstacle,
+                vectors: sim.vectors(),
                 particle_steps_per_s: r,
                 ns_per_particle_step: 1e9 / r,
                 steps_timed: steps_timed[k],
@@ -121,10 +128,26 @@ fn paper(name: &'static str, scheme: Scheme) -> Case {
         scheme,
         shear: true,
         force: None,
+        vectors: None,
     }
 }
 
 pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
+    // The step loop at each vector width the CPU runs, side by side.
+    let widths: Vec<Case> = Vectors::available()
+        .into_iter()
+        .map(|v| Case {
+            vectors: Some(v),
+            ..paper(
+                match v {
+                    Vectors::Baseline => "vectors-baseline",
+                    Vectors::Avx2 => "vectors-avx2",
+                    Vectors::Avx512 => "vectors-avx512",
+                },
+                Scheme::Gear6,
+            )
+        })
+        .collect();
     let groups: Vec<Vec<Case>> = vec![
         vec![
             paper("paper-n200-gear6", Scheme::Gear6),
@@ -148,6 +171,7 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
                 ..paper("plain-no-obstacle-full-loop", Scheme::Gear6)
             },
         ],
+        widths,
         vec![
             Case {
                 shear: false,
@@ -212,6 +236,11 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     }
     if let Some(r) = ratio("no-shear-stripped", "no-shear-full-loop") {
         println!("gamma_s = 0 scene, stripped / full shear loop speed: {r:.3}");
+    }
+    for wide in ["vectors-avx2", "vectors-avx512"] {
+        if let Some(r) = ratio(wide, "vectors-baseline") {
+            println!("{wide} / baseline (SSE2) speed: {r:.3}");
+        }
     }
     Ok(())
 }

@@ -1,0 +1,250 @@
+#!/usr/bin/env bash
+# Benchmark beltsim against LAMMPS on the paper scene, side by side on one machine.
+#
+# The same scene runs in both: N discs on a periodic belt of width L = N/10 <d> (N = 200 and
+# N = 20000), diameters U[0.5, 1.5] mm, m ~ d^2, Y = 1e3 g<m>/<d>, gamma = gamma_s = 500 1/s,
+# no Coulomb friction, rotation frozen, f = 40 Hz, A_z = <d>, alpha = pi/4, dt = 1/(2000 f),
+# the belt as an infinitely heavy wall. LAMMPS (serial, one thread, velocity Verlet,
+# pair gran/hooke) runs it in the belt frame from tools/lammps/*.in; see scene.in for the unit
+# mapping. For each N the script settles one LAMMPS packing (not timed) and then alternates,
+# K times: a timed LAMMPS shaking run, `beltsim bench` (the kernel, Gear 6) and a full
+# `beltsim run-one` (settling, 45 + 45 cycles, the default sampling and output). It prints
+# the medians, their ratios, and a physics check at N = 200 (V_x and the mean height above
+# the belt in both codes). Every measurement is pinned to CPU 0 when taskset exists.
+#
+# Usage: tools/bench_lammps.sh [--pairs K] [--quick]
+#   --pairs K  measurement pairs per N (default 3)
+#   --quick    smoke run: one pair, short runs, short settling (about 1 minute)
+# Environment: BELTSIM=/path/to/beltsim skips `cargo build --locked --quiet` and uses that
+#   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
+#   LAMMPS binary.
+# Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
+# Takes about 10 minutes with the default 3 pairs on one idle core (most of it the three
+# N = 20000 beltsim runs of ~2 minutes each), plus the build.
+
+set -euo pipefail
+
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+LAMMPS_DIR=$ROOT/tools/lammps
+SCENE=$ROOT/configs/paper/scenes/default.toml
+SPC=2000 # steps per belt cycle, dt = 1/(2000 f)
+
+PAIRS=3
+QUICK=0
+
+die() {
+    echo "bench_lammps: $*" >&2
+    exit 1
+}
+
+usage() {
+    sed -n '/^# Usage/,/^# Takes/p' "$0" | sed 's/^# \{0,1\}//' >&2
+    exit "$1"
+}
+
+parse_args() {
+    while (($#)); do
+        case $1 in
+        --pairs)
+            [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || die "--pairs needs a positive integer"
+            PAIRS=$2
+            shift 2
+            ;;
+        --quick)
+            QUICK=1
+            shift
+            ;;
+        -h | --help) usage 0 ;;
+        *) usage 2 ;;
+        esac
+    done
+    if ((QUICK)); then PAIRS=1; fi
+}
+
+# Run a command on one core, one thread.
+pinned() {
+    if command -v taskset >/dev/null; then
+        OMP_NUM_THREADS=1 taskset -c 0 "$@"
+    else
+        OMP_NUM_THREADS=1 "$@"
+    fi
+}
+
+# LAMMPS: $LMP, else lmp (Debian's binary) or lmp_serial; apt-get install lammps if none.
+find_lammps() {
+    if [[ -n ${LMP:-} ]]; then
+        [[ -x $LMP ]] || die "LMP=$LMP is not an executable"
+        return
+    fi
+    LMP=$(command -v lmp || command -v lmp_serial || true)
+    if [[ -z $LMP ]]; then
+        (($(id -u) == 0)) || die "LAMMPS is not installed; run as root or: apt-get install -y lammps"
+        echo "installing LAMMPS (apt-get install -y lammps) ..." >&2
+        apt-get update -qq >&2 || die "apt-get update failed"
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq lammps >&2 ||
+            die "apt-get install lammps failed"
+        LMP=$(command -v lmp) || die "the lammps package installed no lmp binary"
+    fi
+}
+
+find_beltsim() {
+    if [[ -n ${BELTSIM:-} ]]; then
+        [[ -x $BELTSIM ]] || die "BELTSIM=$BELTSIM is not an executable"
+        return
+    fi
+    echo "building beltsim (cargo build --locked --quiet) ..." >&2
+    (cd "$ROOT" && cargo build --locked --quiet) || die "cargo build failed"
+    local target_dir=${CARGO_TARGET_DIR:-target}
+    [[ $target_dir = /* ]] || target_dir=$ROOT/$target_dir
+    BELTSIM=$target_dir/debug/beltsim
+}
+
+# lammps INPUT VAR=VALUE...: run tools/lammps/INPUT serially, output on stdout.
+lammps() {
+    local input=$1 args=() kv
+    shift
+    for kv in "$@"; do args+=(-var "${kv%%=*}" "${kv#*=}"); done
+    pinned "$LMP" -nocite -log none -var lammps_dir "$LAMMPS_DIR" "${args[@]}" \
+        -in "$LAMMPS_DIR/$input" </dev/null
+}
+
+# json FILE PYTHON-EXPRESSION: evaluate the expression on the parsed file `j`.
+json() {
+    python3 -c 'import json, sys; j = json.load(open(sys.argv[1])); print(eval(sys.argv[2]))' "$1" "$2"
+}
+
+# median: the median of the numbers on stdin, one a line.
+median() {
+    sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }'
+}
+
+# Whole belt cycles for about TARGET particle-steps at N discs: cycles N TARGET.
+cycles_for() {
+    awk -v n="$1" -v t="$2" -v spc=$SPC 'BEGIN { c = int(t / (n * spc) + 0.999999); print (c < 1) ? 1 : c }'
+}
+
+# settle_lammps N: the settled packing for N discs in $WORK/packed-N.data.
+settle_lammps() {
+    local n=$1 out
+    awk -v n="$n" -v width=$((n / 10)) -v seed=1 -f "$LAMMPS_DIR/packing.awk" >"$WORK/lattice-$n.data"
+    out=$(lammps settle.in data="$WORK/lattice-$n.data" out="$WORK/packed-$n.data" \
+        settle_max="$SETTLE_MAX_S") || die "LAMMPS settling failed at N = $n"
+    LAMMPS_VERSION=$(sed -n 's/^LAMMPS (\(.*\))$/\1/p' <<<"$out" | head -1)
+    grep '^SETTLED' <<<"$out" | sed "s/^SETTLED/  LAMMPS N = $n settled:/" >&2
+}
+
+# time_lammps N: atom-steps/s of the timed shaking run, from its "Loop time" line.
+time_lammps() {
+    local n=$1 out
+    out=$(lammps shake.in data="$WORK/packed-$n.data" warm=2 measure=0 \
+        cycles="$(cycles_for "$n" "$LAMMPS_TARGET")") || die "LAMMPS shaking failed at N = $n"
+    grep '^Loop time of' <<<"$out" | tail -1 |
+        awk '$10 == "steps" && $13 == "atoms" { print $12 * $9 / $4; ok = 1 } END { exit !ok }' ||
+        die "no Loop time line in the LAMMPS output"
+}
+
+# time_kernel N: beltsim bench's particle_steps_per_s for paper-nN-gear6.
+time_kernel() {
+    local n=$1
+    pinned "$BELTSIM" bench --json "${BENCH_QUICK[@]}" --filter "paper-n$n-gear6" >"$WORK/bench.json" ||
+        die "beltsim bench failed"
+    json "$WORK/bench.json" "j[0]['particle_steps_per_s']"
+}
+
+# time_run_one N: particle-steps/s of a whole `beltsim run-one` (settling included) over the
+# process's wall time; the result stays in $WORK/run-N.
+time_run_one() {
+    local n=$1 t0 t1 steps
+    rm -rf "$WORK/run-$n"
+    t0=$(date +%s.%N)
+    pinned "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
+        --set particles.count="$n" --set box.width_d=$((n / 10)) \
+        --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null || die "beltsim run-one failed"
+    t1=$(date +%s.%N)
+    steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
+    awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" 'BEGIN { print n * s / (b - a) }'
+}
+
+# physics_check: LAMMPS's V_x and mean height above the belt over a 45 + 45 cycle run at
+# N = 200, next to beltsim's from the last N = 200 run-one.
+physics_check() {
+    local out
+    out=$(lammps shake.in data="$WORK/packed-200.data" warm="$CHECK_CYCLES" cycles="$CHECK_CYCLES" \
+        measure=1) || die "LAMMPS check run failed"
+    read -r _ _ LAMMPS_VX _ LAMMPS_HEIGHT <<<"$(grep '^MEASURED' <<<"$out")"
+    BELTSIM_VX=$(json "$WORK/run-200/result.json" "j['vx']['mean_m_s']")
+    BELTSIM_HEIGHT=$(awk -F, 'NR > 1 { s += $2; m += $1 * $2 } END { print m / s }' \
+        "$WORK/run-200/profiles.csv")
+}
+
+# measure N: PAIRS alternating measurements; sets RATE_LAMMPS/KERNEL/RUN[N] to the medians.
+measure() {
+    local n=$1 k l b e
+    local -a lammps_rates=() kernel_rates=() run_rates=()
+    settle_lammps "$n"
+    for ((k = 1; k <= PAIRS; k++)); do
+        l=$(time_lammps "$n")
+        b=$(time_kernel "$n")
+        e=$(time_run_one "$n")
+        printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g\n' \
+            "$n" "$k" "$l" "$b" "$e" >&2
+        lammps_rates+=("$l") kernel_rates+=("$b") run_rates+=("$e")
+    done
+    RATE_LAMMPS[$n]=$(printf '%s\n' "${lammps_rates[@]}" | median)
+    RATE_KERNEL[$n]=$(printf '%s\n' "${kernel_rates[@]}" | median)
+    RATE_RUN[$n]=$(printf '%s\n' "${run_rates[@]}" | median)
+}
+
+report() {
+    local n cpu mode=""
+    ((QUICK)) && mode=", --quick"
+    cpu=$(sed -n 's/^model name[[:space:]]*: //p' /proc/cpuinfo | head -1)
+    echo
+    echo "machine: ${cpu:-unknown CPU}, $(nproc) cores (each measurement on one core)"
+    echo "LAMMPS:  $LAMMPS_VERSION ($LMP, serial, 1 thread)"
+    echo "beltsim: $("$BELTSIM" --version) ($BELTSIM)"
+    echo "medians of $PAIRS pair(s)$mode, particle-steps per second:"
+    printf '%7s %13s %15s %16s %15s %17s\n' N LAMMPS beltsim-kernel beltsim-run-one \
+        kernel/LAMMPS run-one/kernel
+    for n in 200 20000; do
+        awk -v n="$n" -v l="${RATE_LAMMPS[$n]}" -v k="${RATE_KERNEL[$n]}" -v e="${RATE_RUN[$n]}" \
+            'BEGIN { printf "%7d %13.4g %15.4g %16.4g %15.3f %17.3f\n", n, l, k, e, k / l, e / k }'
+    done
+    awk -v k2="${RATE_KERNEL[200]}" -v k4="${RATE_KERNEL[20000]}" \
+        -v e2="${RATE_RUN[200]}" -v e4="${RATE_RUN[20000]}" \
+        -v l2="${RATE_LAMMPS[200]}" -v l4="${RATE_LAMMPS[20000]}" 'BEGIN {
+        printf "per-particle cost N=20000 / N=200: beltsim kernel %.3f, run-one %.3f, LAMMPS %.3f\n",
+            k2 / k4, e2 / e4, l2 / l4 }'
+    echo "physics check, N = 200 ($CHECK_CYCLES + $CHECK_CYCLES cycles in LAMMPS):"
+    printf '  V_x (lab frame)             LAMMPS %.4f m/s, beltsim %.4f m/s\n' "$LAMMPS_VX" "$BELTSIM_VX"
+    printf '  mean height above the belt  LAMMPS %.3f <d>,  beltsim %.3f <d> (from its profile)\n' \
+        "$LAMMPS_HEIGHT" "$BELTSIM_HEIGHT"
+}
+
+main() {
+    parse_args "$@"
+    command -v python3 >/dev/null || die "python3 is needed to read beltsim's JSON"
+    find_lammps
+    find_beltsim
+    if ((QUICK)); then
+        SETTLE_MAX_S=0.05 LAMMPS_TARGET=1e7 CHECK_CYCLES=5
+        BENCH_QUICK=(--quick)
+        RUN_SETS=(--set protocol.settle_max_s=0.05 --set protocol.transient_cycles=5
+            --set protocol.average_cycles=5)
+    else
+        SETTLE_MAX_S=5 LAMMPS_TARGET=1e8 CHECK_CYCLES=45
+        BENCH_QUICK=()
+        RUN_SETS=()
+    fi
+    WORK=$(mktemp -d "${TMPDIR:-/tmp}/bench_lammps.XXXXXX")
+    trap 'rm -rf "$WORK"' EXIT
+    declare -gA RATE_LAMMPS RATE_KERNEL RATE_RUN
+    for n in 200 20000; do
+        echo "N = $n:" >&2
+        measure "$n"
+    done
+    physics_check
+    report
+}
+
+main "$@"
