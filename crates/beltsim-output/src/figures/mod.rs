@@ -37,9 +37,29 @@ pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
     frames(dir, plan)
 }
 
+/// Whether every point with runs has a size-adjusted estimate (three seeds or more, of more than
+/// one size draw): then the figures show the adjusted means and errors, and say so; otherwise
+/// every point is shown plain, so that one figure never mixes the two.
+fn adjusted_everywhere(stats: &[PointStats]) -> bool {
+    let mut with_runs = stats.iter().filter(|s| s.vx.n > 0).peekable();
+    with_runs.peek().is_some() && with_runs.all(|s| s.vx_adjusted().is_some())
+}
+
+/// How a figure's title names its estimate (the adjusted one: `mean_cv ± sem_cv` of
+/// results.csv, each seed corrected by its packing's realized mean diameter).
+fn estimate_words(adjusted: bool) -> &'static str {
+    if adjusted {
+        ", size-adjusted ± standard error"
+    } else {
+        " ± standard error"
+    }
+}
+
 /// V_x ± standard error across seeds against the first axis (the point index when the study
-/// has none), one curve per value of the later axes.
+/// has none), one curve per value of the later axes; the size-adjusted mean and error where
+/// every point has them.
 fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
+    let adjusted = adjusted_everywhere(stats);
     let xlabel = plan
         .axes
         .first()
@@ -73,8 +93,16 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
             }
         };
         c.x.push(x);
-        c.y.push(s.vx.mean);
-        c.err.push(s.vx_sem());
+        match s.vx_adjusted().filter(|_| adjusted) {
+            Some(a) => {
+                c.y.push(a.mean);
+                c.err.push(a.sem);
+            }
+            None => {
+                c.y.push(s.vx.mean);
+                c.err.push(s.vx_sem());
+            }
+        }
     }
     for c in &mut curves {
         let mut order: Vec<usize> = (0..c.x.len()).collect();
@@ -90,7 +118,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
         &title(
             plan,
             None,
-            &format!("V_x ± standard error over {} seeds", plan.seeds),
+            &format!("V_x{} over {} seeds", estimate_words(adjusted), plan.seeds),
         ),
         &xlabel,
         "V_x [m/s]",
@@ -98,8 +126,11 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     )
 }
 
-/// rho(z) and u_x(z) ± standard error against the height above the belt, per panel.
+/// rho(z) and u_x(z) ± standard error against the height above the belt, per panel; the
+/// size-adjusted means and errors where every point has them (a bin without one, e.g. u_x
+/// where too few seeds saw a disc, is shown plain).
 fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
+    let adjusted = adjusted_everywhere(stats);
     let mut panels: Vec<Option<String>> = Vec::new();
     for p in &plan.points {
         if !panels.contains(&p.panel) {
@@ -120,13 +151,28 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
                 .take(12)
                 .map(|(p, s)| {
                     let v = if name == "rho" { &s.rho } else { &s.ux };
+                    let cv = |k: usize| {
+                        let a = if name == "rho" {
+                            s.rho_adjusted(k)
+                        } else {
+                            s.ux_adjusted(k)
+                        };
+                        a.filter(|_| adjusted)
+                    };
+                    let (y, err) = v
+                        .iter()
+                        .enumerate()
+                        .map(|(k, r)| match cv(k) {
+                            Some(a) => (a.mean, a.sem),
+                            None if r.n > 0 => (r.mean, r.sem()),
+                            None => (f64::NAN, f64::NAN),
+                        })
+                        .unzip();
                     Curve {
                         label: short_label(p, 0),
                         x: (0..v.len()).map(|k| plan.bin_centre_d(k)).collect(),
-                        y: v.iter()
-                            .map(|r| if r.n > 0 { r.mean } else { f64::NAN })
-                            .collect(),
-                        err: v.iter().map(|r| r.sem()).collect(),
+                        y,
+                        err,
                     }
                 })
                 .collect();
@@ -135,7 +181,11 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
             }
             plot::write_png(
                 &dir.join(format!("profile_{name}{suffix}.png")),
-                &title(plan, panel.as_deref(), &format!("{what} ± standard error")),
+                &title(
+                    plan,
+                    panel.as_deref(),
+                    &format!("{what}{}", estimate_words(adjusted)),
+                ),
                 "z above the belt [⟨d⟩]",
                 unit,
                 &curves,

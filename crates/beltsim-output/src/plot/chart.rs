@@ -131,6 +131,13 @@ fn with_zero((lo, hi): (f64, f64)) -> (f64, f64) {
 
 /// Tick label: up to four significant digits, no trailing zeros, a true minus sign.
 pub(super) fn tick(v: f64) -> String {
+    tick_resolving(v, f64::INFINITY)
+}
+
+/// Tick label of an axis whose ticks lie about `step` apart: [`tick`], with as many more
+/// decimals as it takes for neighbouring ticks to read differently (an axis spanning
+/// 0.14452 to 0.14462 is not labelled 0.1445, 0.1445, 0.1446, ...).
+pub(super) fn tick_resolving(v: f64, step: f64) -> String {
     if v == 0.0 || !v.is_finite() {
         return "0".into();
     }
@@ -138,7 +145,13 @@ pub(super) fn tick(v: f64) -> String {
     let s = if !(1e-3..1e5).contains(&a) {
         format!("{v:.1e}")
     } else {
-        let digits = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
+        let significant = 3 - a.log10().floor() as i32;
+        let resolving = if step > 0.0 && step.is_finite() {
+            (-step.log10()).ceil() as i32
+        } else {
+            0
+        };
+        let digits = significant.max(resolving).clamp(0, 9) as usize;
         let s = format!("{v:.digits$}");
         if s.contains('.') {
             s.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -185,8 +198,8 @@ pub(super) fn draw<DB: DrawingBackend>(
         .y_desc(ylabel)
         .axis_desc_style(style::text(style::LABEL_PX))
         .label_style(style::text(style::TICK_PX))
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .x_label_formatter(&|v| tick_resolving(*v, (x.1 - x.0) / 8.0))
+        .y_label_formatter(&|v| tick_resolving(*v, (y.1 - y.0) / 8.0))
         .x_labels(8)
         .y_labels(8)
         .max_light_lines(1)
@@ -291,5 +304,15 @@ mod tests {
         assert_eq!(tick(-0.1), "\u{2212}0.1");
         assert_eq!(tick(20.0), "20");
         assert_eq!(tick(2.5e-5), "2.5e-5");
+        // Ticks 2e-5 apart around 0.1445 get five decimals, and stay distinct; four
+        // significant digits alone would read 0.1445 four times.
+        let labels: Vec<String> = (0..5)
+            .map(|k| tick_resolving(0.14450 + 2e-5 * k as f64, 2e-5))
+            .collect();
+        assert_eq!(
+            labels,
+            ["0.1445", "0.14452", "0.14454", "0.14456", "0.14458"]
+        );
+        assert_eq!(tick_resolving(0.1446, 0.02), tick(0.1446));
     }
 }
