@@ -168,6 +168,7 @@ fn forces_from_the_list_equal_brute_force() {
         &list.pair_sum,
         &list.pair_meff,
         &[],
+        &mut forces::Scratch::new(n),
         &mut fx,
         &mut fz,
     );
@@ -187,6 +188,7 @@ fn forces_from_the_list_equal_brute_force() {
         &bs,
         &bm,
         &[],
+        &mut forces::Scratch::new(n),
         &mut gx,
         &mut gz,
     );
@@ -212,6 +214,7 @@ fn forces_from_the_list_equal_brute_force() {
         &bs,
         &bm,
         &[],
+        &mut forces::Scratch::new(n),
         &mut ax,
         &mut az,
     );
