@@ -6,7 +6,7 @@
 //! at or below 1. The map is built by running the kernel's own per-element predictor and
 //! corrector ([`crate::integrator`]) on unit vectors, so the analysis cannot drift from the code.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix3, Matrix5, Matrix6};
 use serde::Serialize;
 
 use crate::integrator::{correct_one, predict_one, values};
@@ -47,9 +47,49 @@ pub fn spectral_radius(m: &DMatrix<f64>) -> f64 {
     }
 }
 
+/// [`amplification`] and [`spectral_radius`] on a matrix of the scheme's fixed size, on the
+/// stack: the same operations (nalgebra's Schur is one generic algorithm) without the heap,
+/// for the hundreds of eigenvalue problems a stability bound marches through.
+macro_rules! fixed_radius {
+    ($name:ident, $matrix:ty) => {
+        fn $name(scheme: Scheme, w_dt: f64, g_dt: f64) -> f64 {
+            let mut m = <$matrix>::zeros();
+            let n = m.nrows();
+            for col in 0..n {
+                let mut r = [0.0; 6];
+                r[col] = 1.0;
+                predict_one(scheme, &mut r);
+                let target = -0.5 * w_dt * w_dt * r[0] - 0.5 * g_dt * r[1];
+                correct_one(scheme, &mut r, target);
+                for row in 0..n {
+                    m[(row, col)] = r[row];
+                }
+            }
+            match nalgebra::linalg::Schur::try_new(m, 1e-15, 10_000) {
+                Some(schur) => schur
+                    .complex_eigenvalues()
+                    .iter()
+                    .map(|c| c.norm())
+                    .fold(0.0, f64::max),
+                None => f64::INFINITY,
+            }
+        }
+    };
+}
+fixed_radius!(radius6, Matrix6<f64>);
+fixed_radius!(radius5, Matrix5<f64>);
+fixed_radius!(radius3, Matrix3<f64>);
+
 /// Whether one step of length `dt` is linearly stable for a contact `(w, gamma)`.
 pub fn is_stable(scheme: Scheme, w: f64, gamma: f64, dt: f64) -> bool {
-    spectral_radius(&amplification(scheme, w * dt, gamma * dt)) <= 1.0 + RHO_TOL
+    let (w_dt, g_dt) = (w * dt, gamma * dt);
+    let rho = match values(scheme) {
+        6 => radius6(scheme, w_dt, g_dt),
+        5 => radius5(scheme, w_dt, g_dt),
+        3 => radius3(scheme, w_dt, g_dt),
+        _ => spectral_radius(&amplification(scheme, w_dt, g_dt)),
+    };
+    rho <= 1.0 + RHO_TOL
 }
 
 /// Largest `dt` such that every step in `(0, dt]` is stable for the contact `(w, gamma)`
@@ -531,5 +571,30 @@ mod tests {
         // Velocity Verlet on an undamped oscillator is stable exactly for w dt < 2.
         let vv = max_stable_dt(Scheme::Verlet, 1.0, 0.0);
         assert!((vv - 2.0).abs() < 1e-6, "{vv}");
+    }
+
+    #[test]
+    fn fixed_size_radius_is_the_dynamic_one_to_the_bit() {
+        // The stack matrices of `is_stable` against `spectral_radius(&amplification(..))`, on a
+        // grid through and past every scheme's region (w dt, gamma dt in [0, 4]).
+        for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+            let fixed = match values(scheme) {
+                6 => radius6,
+                5 => radius5,
+                _ => radius3,
+            };
+            for a in 0..=40 {
+                for b in 0..=40 {
+                    let (w_dt, g_dt) = (0.1 * a as f64, 0.1 * b as f64);
+                    let dynamic = spectral_radius(&amplification(scheme, w_dt, g_dt));
+                    let stack = fixed(scheme, w_dt, g_dt);
+                    assert_eq!(
+                        stack.to_bits(),
+                        dynamic.to_bits(),
+                        "{scheme:?} {w_dt} {g_dt}"
+                    );
+                }
+            }
+        }
     }
 }
