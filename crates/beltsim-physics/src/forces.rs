@@ -93,43 +93,6 @@ pub struct Kinematics<'a> {
     pub vz: &'a [f64],
 }
 
-/// One disc's position and scaled velocity, packed for the pair loop: a pair reads each of its
-/// discs in one aligned 32-byte load instead of from four scattered arrays. Filled by the belt
-/// loop of every evaluation (scratch, never kept between steps).
-#[derive(Clone, Copy, Debug, Default)]
-#[repr(C, align(32))]
-pub struct Packed {
-    /// x (m).
-    pub x: f64,
-    /// z (m).
-    pub z: f64,
-    /// `v_x dt` (m).
-    pub vx: f64,
-    /// `v_z dt` (m).
-    pub vz: f64,
-}
-
-/// Scratch of the force loop, sized to the number of discs: the packed kinematics and the
-/// forces as they are summed (`[f_x, f_z]`, one 16-byte pair per disc), copied to `fx`, `fz`
-/// at the end. The same operations in the same order as on separate arrays: the same bits.
-#[derive(Clone, Debug, Default)]
-pub struct Scratch {
-    /// Packed kinematics of every disc.
-    pub discs: Vec<Packed>,
-    /// Forces being summed, per `<m>`.
-    pub forces: Vec<[f64; 2]>,
-}
-
-impl Scratch {
-    /// Scratch for `n` discs.
-    pub fn new(n: usize) -> Self {
-        Self {
-            discs: vec![Packed::default(); n],
-            forces: vec![[0.0; 2]; n],
-        }
-    }
-}
-
 /// Evaluate all forces into `fx`, `fz` (overwritten).
 ///
 /// `SHEAR = false` leaves out every tangential term (a scene with `gamma_s = 0`),
@@ -147,7 +110,6 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     pair_sum: &[f64],
     pair_meff: &[f64],
     near_obstacle: &[u32],
-    scratch: &mut Scratch,
     fx: &mut [f64],
     fz: &mut [f64],
 ) -> Tally {
@@ -157,23 +119,16 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let (radius, inv_diameter) = (&discs.radius[..n], &discs.inv_diameter[..n]);
     let meff_belt = &discs.meff_belt[..n];
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
-    let (packed, f) = (&mut scratch.discs[..n], &mut scratch.forces[..n]);
 
     // Belt: virtual disc of diameter <d> under each disc; the normal is always +z, so a centre
     // that dips below the surface is still pushed up. This loop also initialises the forces.
     for i in 0..n {
-        packed[i] = Packed {
-            x: x[i],
-            z: z[i],
-            vx: vx[i],
-            vz: vz[i],
-        };
         let delta = radius[i] - (z[i] - belt.z);
         if delta > 0.0 {
             let meff = meff_belt[i];
             let dvz = vz[i] - belt.vz_dt;
             let fzc = p.stiffness * delta - p.damping_normal_over_dt * meff * dvz;
-            f[i][1] = fzc;
+            fz[i] = fzc;
             t.elastic += 0.5 * p.stiffness * delta * delta;
             t.dissipated += p.damping_normal_over_dt * meff * dvz * dvz;
             t.belt_work += fzc * belt.vz_dt;
@@ -181,11 +136,11 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
             if SHEAR {
                 let dvx = vx[i] - belt.vx_dt;
                 let fxc = -p.damping_shear_over_dt * meff * dvx;
-                f[i][0] = fxc;
+                fx[i] = fxc;
                 t.dissipated += p.damping_shear_over_dt * meff * dvx * dvx;
                 t.belt_work += fxc * belt.vx_dt;
             } else {
-                f[i][0] = 0.0;
+                fx[i] = 0.0;
             }
             let ratio = delta * inv_diameter[i].max(p.inv_d_mean);
             if ratio > t.max_overlap {
@@ -193,7 +148,8 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
                 t.worst = i as u32;
             }
         } else {
-            f[i] = [0.0; 2];
+            fx[i] = 0.0;
+            fz[i] = 0.0;
         }
     }
 
@@ -201,9 +157,8 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let (pair_j, pair_sum, pair_meff) = (&pair_j[..pairs], &pair_sum[..pairs], &pair_meff[..pairs]);
     for k in 0..pairs {
         let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
-        let (a, b) = (packed[i], packed[j]);
-        let dx = min_image(b.x - a.x, p.width, p.half_width);
-        let dz = b.z - a.z;
+        let dx = min_image(x[j] - x[i], p.width, p.half_width);
+        let dz = z[j] - z[i];
         let r2 = dx * dx + dz * dz;
         let sum = pair_sum[k];
         if r2 >= sum * sum {
@@ -214,7 +169,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         let (nx, nz) = (dx * inv_r, dz * inv_r);
         let delta = sum - r;
         let meff = pair_meff[k];
-        let (dvx, dvz) = (a.vx - b.vx, a.vz - b.vz);
+        let (dvx, dvz) = (vx[i] - vx[j], vz[i] - vz[j]);
         let vn = dvx * nx + dvz * nz;
         // Force on i along n (n points from i to j): spring pushes i away, dashpot opposes vn.
         let fn_ = -p.stiffness * delta - p.damping_normal_over_dt * meff * vn;
@@ -230,10 +185,10 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
             fzi += ft * nx;
             t.dissipated += p.damping_shear_over_dt * meff * vt * vt;
         }
-        f[i][0] += fxi;
-        f[i][1] += fzi;
-        f[j][0] -= fxi;
-        f[j][1] -= fzi;
+        fx[i] += fxi;
+        fz[i] += fzi;
+        fx[j] -= fxi;
+        fz[j] -= fzi;
         let ratio = delta * inv_diameter[i].max(inv_diameter[j]);
         if ratio > t.max_overlap {
             t.max_overlap = ratio;
@@ -271,8 +226,8 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
                     fzi += ft * nx;
                     t.dissipated += p.damping_shear_over_dt * meff * vt * vt;
                 }
-                f[i][0] += fxi;
-                f[i][1] += fzi;
+                fx[i] += fxi;
+                fz[i] += fzi;
                 // Against the disc's own diameter: the obstacle is rigid and fixed, and a tiny one
                 // (0.1 <d>) carrying the bed's weight is no sign of a numerical failure.
                 let ratio = delta * inv_diameter[i];
@@ -282,10 +237,6 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
                 }
             }
         }
-    }
-    for i in 0..n {
-        fx[i] = f[i][0];
-        fz[i] = f[i][1];
     }
     t
 }

@@ -85,8 +85,6 @@ pub struct Simulation {
     fx: Vec<f64>,
     /// Vertical forces of the last evaluation, per `<m>` (m/s^2 times `<m>`).
     fz: Vec<f64>,
-    /// Scratch of the force loop (packed kinematics and the forces being summed).
-    force_scratch: forces::Scratch,
     /// Scratch buffer of the locality permutation (f64 vectors).
     scratch_f64: Vec<f64>,
     /// Scratch buffer of the locality permutation (integer vectors).
@@ -184,7 +182,6 @@ impl Simulation {
             zs,
             fx: vec![0.0; n],
             fz: vec![0.0; n],
-            force_scratch: forces::Scratch::new(n),
             scratch_f64: Vec::with_capacity(n),
             scratch_i64: Vec::with_capacity(n),
             list: VerletList::with_capacity(n),
@@ -458,7 +455,6 @@ impl Simulation {
             &self.list.pair_sum,
             &self.list.pair_meff,
             &self.list.near_obstacle,
-            &mut self.force_scratch,
             &mut self.fx,
             &mut self.fz,
         )

@@ -168,7 +168,6 @@ fn forces_from_the_list_equal_brute_force() {
         &list.pair_sum,
         &list.pair_meff,
         &[],
-        &mut forces::Scratch::new(n),
         &mut fx,
         &mut fz,
     );
@@ -188,7 +187,6 @@ fn forces_from_the_list_equal_brute_force() {
         &bs,
         &bm,
         &[],
-        &mut forces::Scratch::new(n),
         &mut gx,
         &mut gz,
     );
@@ -214,7 +212,6 @@ fn forces_from_the_list_equal_brute_force() {
         &bs,
         &bm,
         &[],
-        &mut forces::Scratch::new(n),
         &mut ax,
         &mut az,
     );
