@@ -20,6 +20,18 @@ pub const RHO_TOL: f64 = 1e-9;
 pub fn amplification(scheme: Scheme, w_dt: f64, g_dt: f64) -> DMatrix<f64> {
     let n = values(scheme);
     let mut m = DMatrix::zeros(n, n);
+    amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[(row, col)] = v);
+    m
+}
+
+/// The entries of [`amplification`], column by column, as `set(row, col, value)`.
+fn amplification_entries(
+    scheme: Scheme,
+    w_dt: f64,
+    g_dt: f64,
+    mut set: impl FnMut(usize, usize, f64),
+) {
+    let n = values(scheme);
     for col in 0..n {
         let mut r = [0.0; 6];
         r[col] = 1.0;
@@ -27,24 +39,23 @@ pub fn amplification(scheme: Scheme, w_dt: f64, g_dt: f64) -> DMatrix<f64> {
         // a dt^2/2 = (-w^2 x - gamma v) dt^2/2 with v = r1/dt.
         let target = -0.5 * w_dt * w_dt * r[0] - 0.5 * g_dt * r[1];
         correct_one(scheme, &mut r, target);
-        for row in 0..n {
-            m[(row, col)] = r[row];
+        for (row, &v) in r.iter().enumerate().take(n) {
+            set(row, col, v);
         }
     }
-    m
 }
 
 /// Largest modulus of the eigenvalues of `m` (real Schur form; infinity if the QR iteration
 /// does not converge, which the callers treat as unstable).
 pub fn spectral_radius(m: &DMatrix<f64>) -> f64 {
-    match nalgebra::linalg::Schur::try_new(m.clone(), 1e-15, 10_000) {
-        Some(schur) => schur
-            .complex_eigenvalues()
-            .iter()
-            .map(|c| c.norm())
-            .fold(0.0, f64::max),
-        None => f64::INFINITY,
-    }
+    nalgebra::linalg::Schur::try_new(m.clone(), 1e-15, 10_000).map_or(f64::INFINITY, |s| {
+        largest_modulus(s.complex_eigenvalues().iter())
+    })
+}
+
+/// The largest of the eigenvalues' moduli.
+fn largest_modulus<'a>(eigenvalues: impl Iterator<Item = &'a nalgebra::Complex<f64>>) -> f64 {
+    eigenvalues.map(|c| c.norm()).fold(0.0, f64::max)
 }
 
 /// [`amplification`] and [`spectral_radius`] on a matrix of the scheme's fixed size, on the
@@ -54,25 +65,10 @@ macro_rules! fixed_radius {
     ($name:ident, $matrix:ty) => {
         fn $name(scheme: Scheme, w_dt: f64, g_dt: f64) -> f64 {
             let mut m = <$matrix>::zeros();
-            let n = m.nrows();
-            for col in 0..n {
-                let mut r = [0.0; 6];
-                r[col] = 1.0;
-                predict_one(scheme, &mut r);
-                let target = -0.5 * w_dt * w_dt * r[0] - 0.5 * g_dt * r[1];
-                correct_one(scheme, &mut r, target);
-                for row in 0..n {
-                    m[(row, col)] = r[row];
-                }
-            }
-            match nalgebra::linalg::Schur::try_new(m, 1e-15, 10_000) {
-                Some(schur) => schur
-                    .complex_eigenvalues()
-                    .iter()
-                    .map(|c| c.norm())
-                    .fold(0.0, f64::max),
-                None => f64::INFINITY,
-            }
+            amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[(row, col)] = v);
+            nalgebra::linalg::Schur::try_new(m, 1e-15, 10_000).map_or(f64::INFINITY, |s| {
+                largest_modulus(s.complex_eigenvalues().iter())
+            })
         }
     };
 }
