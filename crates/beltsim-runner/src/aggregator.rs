@@ -19,7 +19,7 @@ use beltsim_output::record::RunRecord;
 use beltsim_output::recorder::Recorder;
 use beltsim_output::results::{self, Results};
 use beltsim_study::{in_share, load_plan, Plan, Share};
-use beltsim_telemetry::Receiver;
+use beltsim_telemetry::{stop_requested, Receiver};
 
 use crate::command::{Command, Report, HEARTBEAT_PERIOD_S};
 use crate::live::Live;
@@ -95,6 +95,11 @@ fn report_heartbeats(live: &mut Live) {
 
 /// Run the aggregator until the coordinator says `done` or goes away.
 pub fn run(args: &AggregatorArgs) -> Result<()> {
+    // SIGINT and SIGTERM are recorded and not acted on: the aggregator ends when its
+    // coordinator says `done` or goes away (its stdin closes, however the coordinator ends), so
+    // that a signal to the whole job (Ctrl-C in a terminal, a Slurm time limit) still lets it
+    // finish the recording and write the aggregate with its telemetry counters.
+    let _ = stop_requested();
     let plan = load_plan(&args.dir)?;
     let receiver = Receiver::open(&args.prefix).context("aggregator telemetry")?;
     let rrd = partial::rrd_path(&args.dir, args.share);

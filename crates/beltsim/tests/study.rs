@@ -16,7 +16,8 @@ use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSI
 mod common;
 
 use common::{
-    beltsim, kill9, results_json, resume, root, signal, spawn_study, study, wait_for, workers_of,
+    beltsim, kill9, results_json, resume, root, signal, signal_group, spawn_study, study, wait_for,
+    workers_of,
 };
 
 fn tmp(name: &str) -> PathBuf {
@@ -268,8 +269,15 @@ fn shm_files(prefix: &str) -> usize {
 
 #[test]
 fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
-    // Ctrl-C (SIGINT) exits with 130, SIGTERM (a scheduler's time limit) with 143.
-    for (name, code) in [("INT", 130), ("TERM", 143)] {
+    // Ctrl-C (SIGINT) exits with 130, SIGTERM (a scheduler's time limit) with 143; each to the
+    // coordinator alone, and to every process of the study at once, as a terminal and Slurm
+    // send them.
+    for (name, code, group) in [
+        ("INT", 130, false),
+        ("TERM", 143, false),
+        ("INT", 130, true),
+        ("TERM", 143, true),
+    ] {
         let dir = tmp(&format!("sig{name}"));
         let s = study(&dir, "signal", &[30.0, 50.0], 2, 150);
         let out = dir.join("out");
@@ -278,7 +286,11 @@ fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
             workers_of(&out).len() == 2
         });
         std::thread::sleep(Duration::from_millis(300));
-        signal(child.id(), name);
+        if group {
+            signal_group(child.id(), name);
+        } else {
+            signal(child.id(), name);
+        }
         let t = Instant::now();
         let status = child.wait().expect("coordinator");
         assert!(t.elapsed() < Duration::from_secs(20), "slow shutdown");
@@ -291,6 +303,14 @@ fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
             workers_of(&out).is_empty()
         });
         let partial = results_json(&out);
+        // Written by the aggregator, which outlives the signal: with its telemetry counters.
+        assert!(
+            partial["telemetry"]["accepted"]
+                .as_u64()
+                .is_some_and(|a| a > 0),
+            "no telemetry counters after SIG{name} (group: {group}): {}",
+            partial["telemetry"]
+        );
         assert!(
             !partial["missing_runs"]
                 .as_array()

@@ -1,6 +1,7 @@
 //! Set-ups shared by the command-line tests.
 #![allow(dead_code)]
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
@@ -86,6 +87,17 @@ pub fn signal(pid: u32, name: &str) {
     assert!(s.success(), "kill -{name} {pid}");
 }
 
+/// Send signal `name` to every process of the group led by `pid` (a study spawned by
+/// [`spawn_study`]: its coordinator, workers and aggregator), as a terminal's Ctrl-C or a
+/// scheduler does.
+pub fn signal_group(pid: u32, name: &str) {
+    let s = Command::new("kill")
+        .args([&format!("-{name}"), "--", &format!("-{pid}")])
+        .status()
+        .expect("kill");
+    assert!(s.success(), "kill -{name} -- -{pid}");
+}
+
 /// Wait until `f` holds, at most `limit`.
 pub fn wait_for(what: &str, limit: Duration, mut f: impl FnMut() -> bool) {
     let t = Instant::now();
@@ -103,6 +115,8 @@ pub fn spawn_study(study: &Path, out: &Path, jobs: usize) -> Child {
         .arg("--out")
         .arg(out)
         .args(["--jobs", &jobs.to_string(), "--quiet"])
+        // A group of its own, so that `signal_group` reaches the study and not the tests.
+        .process_group(0)
         .spawn()
         .expect("spawn study")
 }
