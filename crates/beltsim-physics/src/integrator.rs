@@ -143,6 +143,70 @@ pub fn predict_axis<S: SchemeKind>(a: &mut Axis) {
     }
 }
 
+/// The corrector's inputs: the new `r_2` target of disc i is its force (per `<m>`) times
+/// `half_dt2_over_mass[i] = dt^2 / (2 m_i)` (s^2, with `m_i` in `<m>`), plus `bias_z` along z
+/// (gravity's `-g dt^2 / 2`, m).
+#[derive(Clone, Copy)]
+struct Correction<'a> {
+    fx: &'a [f64],
+    fz: &'a [f64],
+    half_dt2_over_mass: &'a [f64],
+    bias_z: f64,
+}
+
+/// The predictor's neighbour-list check: whether a predicted centre moved farther than
+/// `sqrt(max_drift_sq)` (m) from its reference `(x_ref, z_ref)` (m).
+#[derive(Clone, Copy)]
+struct Drift<'a> {
+    x_ref: &'a [f64],
+    z_ref: &'a [f64],
+    max_drift_sq: f64,
+}
+
+/// One pass over both axes: per disc, the corrector if `correct` is given, then the predictor
+/// with its drift check if `predict` is given. Every caller passes them as constants, so each
+/// inlined copy keeps only its own steps. Returns whether some disc moved past the drift (or
+/// is not finite).
+#[inline(always)]
+fn pass<S: SchemeKind>(
+    xs: &mut Axis,
+    zs: &mut Axis,
+    correct: Option<Correction<'_>>,
+    predict: Option<Drift<'_>>,
+) -> bool {
+    let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
+    let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
+    let n = x0.len();
+    let correct = correct.map(|c| (&c.fx[..n], &c.fz[..n], &c.half_dt2_over_mass[..n], c.bias_z));
+    let predict = predict.map(|d| (&d.x_ref[..n], &d.z_ref[..n], d.max_drift_sq));
+    let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
+    let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
+    let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
+    let (z3, z4, z5) = (&mut z3[..n], &mut z4[..n], &mut z5[..n]);
+    let mut moved = false;
+    for i in 0..n {
+        let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
+        let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
+        if let Some((fx, fz, half_dt2_over_mass, bias_z)) = correct {
+            correct_one(S::SCHEME, &mut v, fx[i] * half_dt2_over_mass[i]);
+            correct_one(S::SCHEME, &mut w, fz[i] * half_dt2_over_mass[i] + bias_z);
+        }
+        if predict.is_some() {
+            predict_one(S::SCHEME, &mut v);
+            predict_one(S::SCHEME, &mut w);
+        }
+        store::<S>([x0, x1, x2, x3, x4, x5], i, v);
+        store::<S>([z0, z1, z2, z3, z4, z5], i, w);
+        if let Some((xr, zr, max_drift_sq)) = predict {
+            let dx = v[0] - xr[i];
+            let dz = w[0] - zr[i];
+            // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which checks.
+            moved |= !(dx * dx + dz * dz <= max_drift_sq);
+        }
+    }
+    moved
+}
+
 /// Predictor over both axes in one pass, fused with the neighbour-list check: returns whether
 /// some disc's predicted centre moved farther than `sqrt(max_drift_sq)` (`max_drift_sq` in m^2)
 /// from its reference `(x_ref, z_ref)` (m), or is not finite, so that the positions are read
@@ -155,33 +219,18 @@ pub fn predict_both<S: SchemeKind>(
     z_ref: &[f64],
     max_drift_sq: f64,
 ) -> bool {
-    let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
-    let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
-    let n = x0.len();
+    let n = xs.r[0].len();
     if x_ref.len() != n || z_ref.len() != n {
         predict_axis::<S>(xs);
         predict_axis::<S>(zs);
         return true;
     }
-    let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
-    let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
-    let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
-    let (z3, z4, z5) = (&mut z3[..n], &mut z4[..n], &mut z5[..n]);
-    let (xr, zr) = (&x_ref[..n], &z_ref[..n]);
-    let mut moved = false;
-    for i in 0..n {
-        let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
-        let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
-        predict_one(S::SCHEME, &mut v);
-        predict_one(S::SCHEME, &mut w);
-        store::<S>([x0, x1, x2, x3, x4, x5], i, v);
-        store::<S>([z0, z1, z2, z3, z4, z5], i, w);
-        let dx = v[0] - xr[i];
-        let dz = w[0] - zr[i];
-        // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which checks.
-        moved |= !(dx * dx + dz * dz <= max_drift_sq);
-    }
-    moved
+    let drift = Drift {
+        x_ref,
+        z_ref,
+        max_drift_sq,
+    };
+    pass::<S>(xs, zs, None, Some(drift))
 }
 
 /// Corrector over both axes in one pass: the new `r_2` target of disc i is its force (per `<m>`)
@@ -196,22 +245,13 @@ pub fn correct_both<S: SchemeKind>(
     half_dt2_over_mass: &[f64],
     bias_z: f64,
 ) {
-    let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
-    let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
-    let n = x0.len();
-    let (fx, fz, half_dt2_over_mass) = (&fx[..n], &fz[..n], &half_dt2_over_mass[..n]);
-    let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
-    let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
-    let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
-    let (z3, z4, z5) = (&mut z3[..n], &mut z4[..n], &mut z5[..n]);
-    for i in 0..n {
-        let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
-        let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
-        correct_one(S::SCHEME, &mut v, fx[i] * half_dt2_over_mass[i]);
-        correct_one(S::SCHEME, &mut w, fz[i] * half_dt2_over_mass[i] + bias_z);
-        store::<S>([x0, x1, x2, x3, x4, x5], i, v);
-        store::<S>([z0, z1, z2, z3, z4, z5], i, w);
-    }
+    let correction = Correction {
+        fx,
+        fz,
+        half_dt2_over_mass,
+        bias_z,
+    };
+    pass::<S>(xs, zs, Some(correction), None);
 }
 
 /// The corrector of one step and the predictor of the next over both axes in one pass (the
@@ -237,29 +277,18 @@ pub fn correct_predict_both<S: SchemeKind>(
         correct_both::<S>(xs, zs, fx, fz, half_dt2_over_mass, bias_z);
         return predict_both::<S>(xs, zs, x_ref, z_ref, max_drift_sq);
     }
-    let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
-    let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
-    let (fx, fz, half_dt2_over_mass) = (&fx[..n], &fz[..n], &half_dt2_over_mass[..n]);
-    let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
-    let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
-    let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
-    let (z3, z4, z5) = (&mut z3[..n], &mut z4[..n], &mut z5[..n]);
-    let (xr, zr) = (&x_ref[..n], &z_ref[..n]);
-    let mut moved = false;
-    for i in 0..n {
-        let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
-        let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
-        correct_one(S::SCHEME, &mut v, fx[i] * half_dt2_over_mass[i]);
-        correct_one(S::SCHEME, &mut w, fz[i] * half_dt2_over_mass[i] + bias_z);
-        predict_one(S::SCHEME, &mut v);
-        predict_one(S::SCHEME, &mut w);
-        store::<S>([x0, x1, x2, x3, x4, x5], i, v);
-        store::<S>([z0, z1, z2, z3, z4, z5], i, w);
-        let dx = v[0] - xr[i];
-        let dz = w[0] - zr[i];
-        moved |= !(dx * dx + dz * dz <= max_drift_sq);
-    }
-    moved
+    let correction = Correction {
+        fx,
+        fz,
+        half_dt2_over_mass,
+        bias_z,
+    };
+    let drift = Drift {
+        x_ref,
+        z_ref,
+        max_drift_sq,
+    };
+    pass::<S>(xs, zs, Some(correction), Some(drift))
 }
 
 /// Compile-time choice of scheme, so that each kernel variant is a separate monomorphised loop.
