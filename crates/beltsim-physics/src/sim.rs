@@ -511,6 +511,26 @@ impl Simulation {
         Ok(())
     }
 
+    /// Put the per-disc constants (the diameters and what follows from them) in storage order
+    /// `order`: slot s gets what slot `order[s]` holds now.
+    fn permute_constants(&mut self, order: &[u32]) {
+        let mut buf = std::mem::take(&mut self.scratch_f64);
+        for v in [
+            &mut self.diameter,
+            &mut self.radius,
+            &mut self.inv_diameter,
+            &mut self.mass,
+            &mut self.half_dt2_over_mass,
+            &mut self.meff_belt,
+            &mut self.meff_obstacle,
+        ] {
+            buf.clear();
+            buf.extend(order.iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, &mut buf);
+        }
+        self.scratch_f64 = buf;
+    }
+
     /// Reorder every per-disc vector into the list's cell order (`id` follows, so that the
     /// original indices are kept).
     fn permute_to_list_order(&mut self) {
@@ -526,18 +546,8 @@ impl Simulation {
                 permute(r);
             }
         }
-        for v in [
-            &mut self.diameter,
-            &mut self.radius,
-            &mut self.inv_diameter,
-            &mut self.mass,
-            &mut self.half_dt2_over_mass,
-            &mut self.meff_belt,
-            &mut self.meff_obstacle,
-        ] {
-            permute(v);
-        }
         self.scratch_f64 = float_buf;
+        self.permute_constants(&order);
         let mut int_buf = std::mem::take(&mut self.scratch_i64);
         int_buf.clear();
         int_buf.extend(order.iter().map(|&o| self.image[o as usize]));

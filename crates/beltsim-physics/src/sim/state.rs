@@ -3,7 +3,8 @@
 //!
 //! The immutable part (model, protocol, stability analysis, time step, force constants) is not
 //! kept: a restart builds it again from the scene, and the caller checks that the checkpoint
-//! belongs to that scene. Nothing random is drawn after setup (the generator only places the
+//! belongs to that scene. Nor are the per-disc constants that follow from the diameters (radii,
+//! masses and the like): the restart has them, and only their storage order (`id`) is kept. Nothing random is drawn after setup (the generator only places the
 //! discs), so no generator state is needed.
 
 use serde::{Deserialize, Serialize};
@@ -20,13 +21,8 @@ use crate::neighbors::VerletList;
 pub struct SimState {
     id: Vec<u32>,
     image: Vec<i64>,
+    /// The diameters in storage order: the packing, checked against the restart's.
     diameter: Vec<f64>,
-    radius: Vec<f64>,
-    inv_diameter: Vec<f64>,
-    mass: Vec<f64>,
-    half_dt2_over_mass: Vec<f64>,
-    meff_belt: Vec<f64>,
-    meff_obstacle: Vec<f64>,
     xs: Axis,
     zs: Axis,
     fx: Vec<f64>,
@@ -56,12 +52,6 @@ impl Simulation {
             id: self.id.clone(),
             image: self.image.clone(),
             diameter: self.diameter.clone(),
-            radius: self.radius.clone(),
-            inv_diameter: self.inv_diameter.clone(),
-            mass: self.mass.clone(),
-            half_dt2_over_mass: self.half_dt2_over_mass.clone(),
-            meff_belt: self.meff_belt.clone(),
-            meff_obstacle: self.meff_obstacle.clone(),
             xs: self.xs.clone(),
             zs: self.zs.clone(),
             fx: self.fx.clone(),
@@ -81,17 +71,12 @@ impl Simulation {
     /// Put `state` in place of this simulation's state. The simulation must have been set up
     /// from the same model and protocol (the caller checks); here the shapes are checked: as
     /// many discs, every vector of that length, `id` a permutation, the list's indices in
-    /// range, each disc's diameter that of this packing. Returns why a state does not fit.
+    /// range, each disc's diameter that of this packing; the per-disc constants are this
+    /// simulation's, put in the state's storage order. Returns why a state does not fit.
     pub fn restore(&mut self, state: SimState) -> Result<(), String> {
         let n = self.n();
         let per_disc = [
             ("diameter", state.diameter.len()),
-            ("radius", state.radius.len()),
-            ("inv_diameter", state.inv_diameter.len()),
-            ("mass", state.mass.len()),
-            ("half_dt2_over_mass", state.half_dt2_over_mass.len()),
-            ("meff_belt", state.meff_belt.len()),
-            ("meff_obstacle", state.meff_obstacle.len()),
             ("fx", state.fx.len()),
             ("fz", state.fz.len()),
             ("image", state.image.len()),
@@ -113,16 +98,18 @@ impl Simulation {
                 _ => return Err(format!("disc ids are not a permutation of 0..{n}")),
             }
         }
-        // The packing: the same disc must have the same diameter (another seed's does not).
-        let mut by_disc = vec![0.0; n];
+        // This simulation's per-disc constants in the state's storage order: `order[s]` is the
+        // slot here of the disc in slot s there. The same disc must have the same diameter
+        // (another seed's does not).
+        let mut slot_of = vec![0u32; n];
         for (s, &i) in self.id.iter().enumerate() {
-            by_disc[i as usize] = self.diameter[s];
+            slot_of[i as usize] = s as u32;
         }
-        let same = state
-            .id
+        let order: Vec<u32> = state.id.iter().map(|&i| slot_of[i as usize]).collect();
+        let same = order
             .iter()
             .zip(&state.diameter)
-            .all(|(&i, d)| by_disc[i as usize].to_bits() == d.to_bits());
+            .all(|(&o, d)| self.diameter[o as usize].to_bits() == d.to_bits());
         if !same {
             return Err("the discs' diameters are those of another packing".into());
         }
@@ -130,15 +117,9 @@ impl Simulation {
             .list
             .restored(n)
             .ok_or_else(|| format!("the neighbour list does not fit {n} discs"))?;
+        self.permute_constants(&order);
         self.id = state.id;
         self.image = state.image;
-        self.diameter = state.diameter;
-        self.radius = state.radius;
-        self.inv_diameter = state.inv_diameter;
-        self.mass = state.mass;
-        self.half_dt2_over_mass = state.half_dt2_over_mass;
-        self.meff_belt = state.meff_belt;
-        self.meff_obstacle = state.meff_obstacle;
         self.xs = state.xs;
         self.zs = state.zs;
         self.fx = state.fx;
