@@ -21,7 +21,6 @@ use beltsim_physics::{Model, Protocol, RunCheckpoint, Stage};
 use beltsim_study::RunSpec;
 use serde::{Deserialize, Serialize};
 
-use crate::atomic::write_atomic;
 use crate::envelope;
 use crate::record::record_path;
 pub use crate::record::AttemptStart;
@@ -88,13 +87,12 @@ impl Checkpoint {
 
     /// Write atomically over the run's previous checkpoint; returns its size in bytes.
     pub fn save(&self, dir: &Path) -> Result<usize> {
-        let path = checkpoint_path(dir, self.run.id);
-        if let Some(p) = path.parent() {
-            std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
-        }
-        let bytes = envelope::seal(self, CHECKPOINT_VERSION).context("encode a checkpoint")?;
-        write_atomic(&path, &bytes)?;
-        Ok(bytes.len())
+        envelope::save(
+            &checkpoint_path(dir, self.run.id),
+            self,
+            CHECKPOINT_VERSION,
+            "checkpoint",
+        )
     }
 
     /// Read run `run`'s checkpoint: `Ok(None)` if there is none; an error naming the file and
@@ -102,12 +100,9 @@ impl Checkpoint {
     /// seed (`scene` from [`scene_identity`]).
     pub fn load(dir: &Path, run: &RunSpec, scene: &[u8]) -> Result<Option<Checkpoint>> {
         let path = checkpoint_path(dir, run.id);
-        let bytes = match std::fs::read(&path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+        let Some(c) = envelope::load::<Checkpoint>(&path, CHECKPOINT_VERSION, "checkpoint")? else {
+            return Ok(None);
         };
-        let c: Checkpoint = envelope::open(&bytes, CHECKPOINT_VERSION, &path, "checkpoint")?;
         let name = path.display();
         if c.build != BUILD {
             bail!(

@@ -1,4 +1,4 @@
-//! The sealed form of beltsim's binary files (run records, partial aggregates): the format
+//! The sealed form of beltsim's binary files (run records, checkpoints, partial aggregates): the format
 //! version, a CRC-32 of the payload and the payload, in bincode. A file of another version is
 //! named as such before anything else is decoded, and a corrupt one (a torn write, a flipped
 //! bit, random bytes) is recognised by its checksum, not by whatever its bytes happen to decode
@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 #[derive(Serialize, Deserialize)]
@@ -68,6 +68,32 @@ pub fn open<T: serde::de::DeserializeOwned>(
         Ok((v, n)) if n == env.payload.len() => Ok(v),
         _ => bail!("{name}: a {what} whose payload does not decode (written by another build?)"),
     }
+}
+
+/// Seal `value` with `version` and write it to `path` with the atomic writer (its folder
+/// created if need be), so that a writer killed on the way leaves the previous file; `what`
+/// (e.g. "run record") names it in errors. Returns the file's size in bytes.
+pub fn save<T: Serialize>(path: &Path, value: &T, version: u32, what: &str) -> Result<usize> {
+    if let Some(p) = path.parent() {
+        std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
+    }
+    let bytes = seal(value, version).with_context(|| format!("encode a {what}"))?;
+    crate::atomic::write_atomic(path, &bytes)?;
+    Ok(bytes.len())
+}
+
+/// Read the sealed `what` of `version` at `path` ([`open`]); `Ok(None)` if there is no file.
+pub fn load<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    version: u32,
+    what: &str,
+) -> Result<Option<T>> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    open(&bytes, version, path, what).map(Some)
 }
 
 #[cfg(test)]

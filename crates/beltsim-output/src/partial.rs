@@ -21,7 +21,6 @@ use serde::{Deserialize, Serialize};
 use beltsim_study::{plan_digest, Plan, Share};
 use beltsim_telemetry::Counters;
 
-use crate::atomic::write_atomic;
 use crate::envelope;
 use crate::point_stats::{Contribution, PointStats};
 use crate::results::{self, Results};
@@ -121,13 +120,12 @@ impl Partial {
             missing,
             telemetry,
         };
-        let path = partial_path(dir, share.index);
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))?;
-        }
-        let bytes = envelope::seal(&p, PARTIAL_VERSION).context("encode partial aggregate")?;
-        write_atomic(&path, &bytes)?;
+        envelope::save(
+            &partial_path(dir, share.index),
+            &p,
+            PARTIAL_VERSION,
+            "partial aggregate",
+        )?;
         Ok(p)
     }
 

@@ -6,14 +6,13 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use beltsim_physics::{Block, RunOutput, Stage};
 
 use serde::{Deserialize, Serialize};
 
 use beltsim_study::RunSpec;
 
-use crate::atomic::write_atomic;
 use crate::envelope;
 use crate::run_metrics::{self, ProfileScale, SizeDraw};
 
@@ -97,25 +96,18 @@ impl RunRecord {
     /// none; a record torn some other way fails its checksum and is redone on resume.
     pub fn save(&self, dir: &Path) -> Result<PathBuf> {
         let path = record_path(dir, self.run.id);
-        if let Some(p) = path.parent() {
-            std::fs::create_dir_all(p).with_context(|| format!("cannot create {}", p.display()))?;
-        }
-        let bytes = envelope::seal(self, RECORD_VERSION).context("encode run record")?;
-        write_atomic(&path, &bytes)?;
+        envelope::save(&path, self, RECORD_VERSION, "run record")?;
         Ok(path)
     }
 
     /// Read and check a record; `None` if absent, an error if it is unreadable or foreign.
     pub fn load(dir: &Path, run: &RunSpec) -> Result<Option<RunRecord>> {
         let path = record_path(dir, run.id);
-        let bytes = match std::fs::read(&path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
-        };
         // The version leads the record and a checksum guards its payload: another format
         // version is named as such, a corrupt file as corrupt.
-        let r: RunRecord = envelope::open(&bytes, RECORD_VERSION, &path, "run record")?;
+        let Some(r) = envelope::load::<RunRecord>(&path, RECORD_VERSION, "run record")? else {
+            return Ok(None);
+        };
         anyhow::ensure!(
             r.version == RECORD_VERSION && r.run == *run,
             "{}: record of another run or version ({:?}, version {})",
