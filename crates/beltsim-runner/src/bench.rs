@@ -13,6 +13,7 @@ use beltsim_study::Plan;
 use crate::live::Live;
 use beltsim_output::checkpoint::{scene_identity, Checkpoint};
 use beltsim_physics::{Model, Protocol, Run, Simulation, Stage};
+use beltsim_stats::median;
 use beltsim_study::plan::DEFAULT_CHECKPOINT_EVERY_S;
 use beltsim_study::RunSpec;
 use beltsim_telemetry::{Capacity, Header, Owner, Receiver, Sender, KIND_BLOCK};
@@ -223,10 +224,6 @@ pub struct CheckpointFigures {
 pub fn checkpoint(quick: bool) -> Result<Vec<CheckpointFigures>> {
     let dir = std::env::temp_dir().join(format!("beltsim-bench-ckpt-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
     let mut out = Vec::new();
     let cases: [(usize, u64); 2] = if quick {
         [(200, 4), (2000, 2)]
@@ -266,14 +263,14 @@ pub fn checkpoint(quick: bool) -> Result<Vec<CheckpointFigures>> {
             bytes = c.save(&dir)?;
             times.push(t.elapsed().as_secs_f64());
         }
-        let write_s = median(&mut times);
+        let write_s = median(&times);
         let every_s = DEFAULT_CHECKPOINT_EVERY_S;
         out.push(CheckpointFigures {
             n,
             cycle: at,
             bytes,
             write_ms: 1e3 * write_s,
-            cycle_ms: 1e3 * median(&mut cycle_s),
+            cycle_ms: 1e3 * median(&cycle_s),
             share_at_default: write_s / (every_s + write_s),
             every_s,
         });
