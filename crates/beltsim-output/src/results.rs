@@ -76,6 +76,14 @@ pub struct RunRow {
     pub settled: bool,
 }
 
+impl RunRow {
+    /// How many attempts the run took: its log's length, or one more than the attempt that
+    /// produced the record (counted in its invocation), if that is more.
+    pub fn attempt_count(&self) -> usize {
+        self.attempts.len().max(self.attempt as usize + 1)
+    }
+}
+
 /// Everything `results.json` holds.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Results {

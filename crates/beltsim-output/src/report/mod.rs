@@ -391,11 +391,7 @@ fn notes(dir: &Path, run: u32) -> Option<String> {
 /// Failed, retried and missing runs with their reasons, and every run's figures.
 fn runs(dir: &Path, res: &Results) -> String {
     let mut s = String::from("<h2 id=\"runs\">Runs</h2>\n");
-    let retried: Vec<_> = res
-        .runs
-        .iter()
-        .filter(|r| r.attempt > 0 || r.attempts.len() > 1)
-        .collect();
+    let retried: Vec<_> = res.runs.iter().filter(|r| r.attempt_count() > 1).collect();
     let _ = writeln!(
         s,
         "<p>{} runs finished, {} failed, {} missing, {} needed a retry.</p>",
@@ -422,7 +418,7 @@ fn runs(dir: &Path, res: &Results) -> String {
                 let starts: Vec<String> = r.attempts.iter().map(|a| a.to_string()).collect();
                 vec![
                     r.run.to_string(),
-                    r.attempts.len().max(r.attempt as usize + 1).to_string(),
+                    r.attempt_count().to_string(),
                     starts.join("; "),
                     notes(dir, r.run).unwrap_or_default(),
                 ]
