@@ -176,8 +176,10 @@ fn scene_case(rng: &mut Rng, base: &str) -> Vec<u8> {
     let mut b = mutate_scene(rng, base);
     for _ in 0..rng.below(3) {
         match String::from_utf8(b.clone()) {
-            Ok(t) => b = mutate_scene(rng, &t),
-            Err(_) => break,
+            // An empty file (truncated at 0, or no random bytes) is a case as it is: there is
+            // no line or byte left to remove, repeat or replace.
+            Ok(t) if !t.is_empty() => b = mutate_scene(rng, &t),
+            _ => break,
         }
     }
     b
