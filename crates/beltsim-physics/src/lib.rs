@@ -34,8 +34,8 @@ pub mod stability;
 
 pub use error::{Abort, AbortKind, Phase, SetupError};
 pub use model::{
-    Belt, ContactLaw, Guards, Model, Obstacle, ObstacleMass, Protocol, Recording, Scheme, TimeStep,
-    WallMass,
+    Belt, ContactLaw, Guards, Model, Obstacle, ObstacleMass, Protocol, Recording, Scheme, SizeDraw,
+    TimeStep, WallMass,
 };
 pub use observe::{Block, Series, Snapshot, Trajectory};
 pub use resources::Resources;

@@ -24,6 +24,21 @@ pub enum WallMass {
     Infinite,
 }
 
+/// How a packing's diameters are drawn from the size law, uniform in `[d_min, d_max)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SizeDraw {
+    /// Each disc's diameter drawn on its own (default; the paper's).
+    Independent,
+    /// Stratified: the k-th of N diameters is drawn uniformly from the k-th of N equal strata
+    /// of `[d_min, d_max)`, and the N diameters are dealt to the lattice sites in a random
+    /// order. The packing's size moments then scatter about `1/N` as much as with independent
+    /// draws: the quenched size draw's share of the seed-to-seed variance goes away. It is
+    /// another ensemble: where an observable is not linear in the draw (near the onset of
+    /// transport) its mean differs from the independent draws'.
+    Stratified,
+}
+
 /// Mass of the fixed obstacle in `m_eff`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -261,6 +276,8 @@ pub struct Protocol {
     pub auto_stability_fraction: Real,
     /// Random seed: placement and diameters.
     pub seed: u64,
+    /// How the diameters are drawn (default [`SizeDraw::Independent`]).
+    pub size_draw: SizeDraw,
     /// Settling ends when the mean squared velocity per disc drops below this (m^2/s^2).
     pub settle_threshold_m2_s2: Real,
     /// Longest settling time (s); the run goes on unsettled past it and says so.
@@ -330,6 +347,7 @@ impl Protocol {
             steps_per_contact: 50.0,
             auto_stability_fraction: 0.5,
             seed: 1,
+            size_draw: SizeDraw::Independent,
             settle_threshold_m2_s2: 1e-4 * model.gravity_m_s2 * d,
             settle_max_s: 5.0,
             transient_cycles: 45,

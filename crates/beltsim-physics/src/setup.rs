@@ -3,7 +3,7 @@
 
 use crate::error::SetupError;
 use crate::math::{min_image, Real};
-use crate::model::{Model, Protocol, LATTICE_PITCH};
+use crate::model::{Model, Protocol, SizeDraw, LATTICE_PITCH};
 use crate::rng::Rng;
 
 /// Initial condition of one disc, for hand-built configurations.
@@ -72,8 +72,8 @@ pub(crate) fn check_model(model: &Model, protocol: &Protocol) -> Result<(), Setu
 
 /// Random non-overlapping placement: a jittered square lattice of pitch `1.05 d_max`
 /// (`LATTICE_PITCH`), filled from the belt up to at most `fill_height_max_m` in a random order
-/// of the top row, avoiding the obstacle; diameters uniform in `[d_min, d_max)`, discs at rest.
-/// The protocol's seed decides everything.
+/// of the top row, avoiding the obstacle; diameters uniform in `[d_min, d_max)`, independent or
+/// stratified ([`SizeDraw`]); discs at rest. The protocol's seed decides everything.
 pub fn place(model: &Model, protocol: &Protocol) -> Result<Vec<DiscInit>, SetupError> {
     let mut rng = Rng::new(protocol.seed);
     let n = model.count;
@@ -123,9 +123,16 @@ pub fn place(model: &Model, protocol: &Protocol) -> Result<Vec<DiscInit>, SetupE
         slots.extend(this_row);
         row += 1;
     }
+    let stratified = match protocol.size_draw {
+        SizeDraw::Independent => None,
+        SizeDraw::Stratified => Some(stratified_diameters(&mut rng, model)),
+    };
     let mut out = Vec::with_capacity(n);
-    for &(cx, cz) in &slots {
-        let d = rng.range(model.diameter_min_m, model.diameter_max_m);
+    for (k, &(cx, cz)) in slots.iter().enumerate() {
+        let d = match &stratified {
+            Some(ds) => ds[k],
+            None => rng.range(model.diameter_min_m, model.diameter_max_m),
+        };
         let jx = 0.5 * (cell_w.min(pitch) - d).max(0.0);
         let jz = 0.5 * (pitch - d).max(0.0);
         out.push(DiscInit {
@@ -137,4 +144,127 @@ pub fn place(model: &Model, protocol: &Protocol) -> Result<Vec<DiscInit>, SetupE
         });
     }
     Ok(out)
+}
+
+/// N diameters, the k-th uniform in the k-th of N equal strata of `[d_min, d_max)`, in a random
+/// order (Fisher-Yates).
+fn stratified_diameters(rng: &mut Rng, model: &Model) -> Vec<f64> {
+    let n = model.count;
+    let (lo, width) = (
+        model.diameter_min_m,
+        model.diameter_max_m - model.diameter_min_m,
+    );
+    let mut ds: Vec<f64> = (0..n)
+        .map(|k| lo + width * ((k as f64 + rng.uniform()) / n as f64).min(1.0 - f64::EPSILON))
+        .collect();
+    for k in (1..n).rev() {
+        let j = rng.below(k as u64 + 1) as usize;
+        ds.swap(k, j);
+    }
+    ds
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Mean diameter (`<d>`) of each seed's packing, and the diameter at lattice site 0.
+    fn draws(size_draw: SizeDraw, seeds: u64) -> (Vec<f64>, Vec<f64>) {
+        let model = Model::paper();
+        let d = model.mean_diameter_m;
+        let (mut means, mut first) = (Vec::new(), Vec::new());
+        for seed in 1..=seeds {
+            let protocol = Protocol {
+                seed,
+                size_draw,
+                ..Protocol::paper(&model)
+            };
+            let discs = place(&model, &protocol).expect("the paper's packing fits");
+            assert_eq!(discs.len(), model.count);
+            means.push(discs.iter().map(|x| x.diameter_m / d).sum::<f64>() / discs.len() as f64);
+            first.push(discs[0].diameter_m / d);
+        }
+        (means, first)
+    }
+
+    fn mean_sd(v: &[f64]) -> (f64, f64) {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+        (m, var.sqrt())
+    }
+
+    #[test]
+    fn stratified_draws_put_one_diameter_in_each_stratum_in_a_random_order() {
+        let model = Model::paper();
+        let (lo, w, n) = (
+            model.diameter_min_m,
+            model.diameter_max_m - model.diameter_min_m,
+            model.count,
+        );
+        for seed in [1, 2, 99] {
+            let protocol = Protocol {
+                seed,
+                size_draw: SizeDraw::Stratified,
+                ..Protocol::paper(&model)
+            };
+            let discs = place(&model, &protocol).expect("fits");
+            let again = place(&model, &protocol).expect("fits");
+            assert_eq!(discs, again, "seed {seed}: the same seed, the same packing");
+            let mut ds: Vec<f64> = discs.iter().map(|x| x.diameter_m).collect();
+            ds.sort_by(f64::total_cmp);
+            for (k, d) in ds.iter().enumerate() {
+                let (a, b) = (
+                    lo + w * k as f64 / n as f64,
+                    lo + w * (k + 1) as f64 / n as f64,
+                );
+                assert!(
+                    (a..b).contains(d),
+                    "seed {seed}: diameter {k} = {d} not in [{a}, {b})"
+                );
+            }
+            // The realized mean lies within w / (2N) of the law's mean, (d_min + d_max) / 2.
+            let mean = ds.iter().sum::<f64>() / n as f64;
+            let centre = lo + 0.5 * w;
+            assert!(
+                (mean - centre).abs() <= 0.5 * w / n as f64,
+                "seed {seed}: mean {mean} vs {centre}"
+            );
+        }
+    }
+
+    #[test]
+    fn stratified_draws_shrink_the_spread_of_the_mean_diameter_n_fold() {
+        // The realized mean of N independent U[0.5, 1.5] draws has sd 1/sqrt(12 N); with one draw
+        // per stratum, 1/(N sqrt(12 N)). 400 seeds estimate an sd to about 3.5%: allow 15%.
+        let seeds = 400;
+        let n = Model::paper().count as f64;
+        let sd_independent = 1.0 / (12.0 * n).sqrt();
+        let (means_i, first_i) = draws(SizeDraw::Independent, seeds);
+        let (means_s, first_s) = draws(SizeDraw::Stratified, seeds);
+        let (mi, si) = mean_sd(&means_i);
+        let (ms, ss) = mean_sd(&means_s);
+        assert!(
+            (si / sd_independent - 1.0).abs() < 0.15,
+            "independent sd {si}"
+        );
+        assert!(
+            (ss / (sd_independent / n) - 1.0).abs() < 0.15,
+            "stratified sd {ss}"
+        );
+        // Both unbiased for the law's mean 1 <d> (4 standard errors).
+        assert!((mi - 1.0).abs() < 4.0 * si / (seeds as f64).sqrt(), "{mi}");
+        assert!((ms - 1.0).abs() < 4.0 * ss / (seeds as f64).sqrt(), "{ms}");
+        // The stratified diameters are dealt in a random order: the diameter at the first
+        // lattice site is uniform on [0.5, 1.5] (mean 1, sd 1/sqrt(12)) across seeds, as with
+        // independent draws, not the smallest stratum's.
+        for first in [first_i, first_s] {
+            let (m, s) = mean_sd(&first);
+            assert!(
+                (m - 1.0).abs() < 4.0 / (12.0 * seeds as f64).sqrt(),
+                "site 0 mean {m}"
+            );
+            assert!((s * 12f64.sqrt() - 1.0).abs() < 0.15, "site 0 sd {s}");
+        }
+    }
 }

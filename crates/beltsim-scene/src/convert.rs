@@ -3,7 +3,9 @@
 
 use beltsim_physics as phys;
 
-use crate::schema::{DampingUnits, DtName, DtSpec, ObstacleMass, Scene, SchemeSpec, WallMass};
+use crate::schema::{
+    DampingUnits, DtName, DtSpec, ObstacleMass, Scene, SchemeSpec, SizeDraw, WallMass,
+};
 
 impl Scene {
     /// The physical model and run protocol this scene describes.
@@ -79,6 +81,10 @@ impl Scene {
             steps_per_contact: integrator.steps_per_contact,
             auto_stability_fraction: integrator.auto_stability_fraction,
             seed: protocol_spec.seed,
+            size_draw: match p.size_draw {
+                SizeDraw::Independent => phys::SizeDraw::Independent,
+                SizeDraw::Stratified => phys::SizeDraw::Stratified,
+            },
             settle_threshold_m2_s2: protocol_spec.settle_threshold_g_d * g * d,
             settle_max_s: protocol_spec.settle_max_s,
             transient_cycles: protocol_spec.transient_cycles,

@@ -28,6 +28,21 @@ pub struct Particles {
     pub diameter_max_d: f64,
     /// Mass exponent p in `m_i = <m> (d_i/<d>)^p` (default 2: discs; 3: spheres).
     pub mass_exponent: f64,
+    /// How each seed draws its diameters: `"independent"` (default) or `"stratified"` (the
+    /// k-th of N diameters from the k-th of N equal strata of the size law: less spread from
+    /// seed to seed, but another ensemble, biased near the onset of transport; see
+    /// docs/CONVERGENCE.md).
+    pub size_draw: SizeDraw,
+}
+
+/// `particles.size_draw`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SizeDraw {
+    /// Each diameter on its own (default).
+    Independent,
+    /// One diameter from each of N equal strata, dealt in a random order.
+    Stratified,
 }
 
 impl Default for Particles {
@@ -38,6 +53,7 @@ impl Default for Particles {
             diameter_min_d: 0.5,
             diameter_max_d: 1.5,
             mass_exponent: 2.0,
+            size_draw: SizeDraw::Independent,
         }
     }
 }
