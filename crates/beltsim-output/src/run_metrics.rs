@@ -68,7 +68,10 @@ pub fn vx_sem_within(out: &RunOutput) -> f64 {
 /// The control variate of a study's adjusted means ([`beltsim_stats::control`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SizeDraw {
-    /// Mean diameter of the run's discs (`<d>`).
+    /// Mean diameter of the run's discs (`<d>`); for stratified draws
+    /// ([`beltsim_physics::SizeDraw::Stratified`]) its expectation itself, from which the
+    /// realized mean is at most `(d_max - d_min) / 2N` away by construction: nothing is left
+    /// to adjust, and the adjusted mean is the plain one.
     pub mean_d: f64,
     /// Its expectation, `(d_min + d_max) / 2` (`<d>`).
     pub expected_d: f64,
@@ -80,10 +83,14 @@ impl SizeDraw {
         let m = sim.model();
         let d = m.mean_diameter_m;
         let discs = sim.discs();
-        let sum: f64 = discs.iter().map(|x| x.diameter_m / d).sum();
-        Self {
-            mean_d: sum / discs.len().max(1) as f64,
-            expected_d: 0.5 * (m.diameter_min_m + m.diameter_max_m) / d,
-        }
+        let expected_d = 0.5 * (m.diameter_min_m + m.diameter_max_m) / d;
+        let mean_d = match sim.protocol().size_draw {
+            beltsim_physics::SizeDraw::Independent => {
+                let sum: f64 = discs.iter().map(|x| x.diameter_m / d).sum();
+                sum / discs.len().max(1) as f64
+            }
+            beltsim_physics::SizeDraw::Stratified => expected_d,
+        };
+        Self { mean_d, expected_d }
     }
 }

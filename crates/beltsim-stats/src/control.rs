@@ -70,8 +70,19 @@ impl CoRunning {
     }
 
     /// The control-variate estimate of the mean of `y`, given `E[x] = mu`; `None` for fewer
-    /// than three pairs or no spread in `x` (the slope is then undetermined).
+    /// than three pairs or no spread in `x` (the slope is then undetermined). Where every `x`
+    /// is `mu` itself there is nothing to adjust: the estimate is the plain mean of `y`, with
+    /// its standard error on `n - 1` degrees of freedom widened the same way.
     pub fn adjusted(&self, mu: f64) -> Option<Adjusted> {
+        if self.n >= 3 && self.m2_x == 0.0 && self.mean_x == mu {
+            let dof = self.n - 1;
+            return Some(Adjusted {
+                mean: self.mean_y,
+                sem: (self.m2_y / dof as f64 / self.n as f64).sqrt() * t_one_sigma(dof),
+                slope: 0.0,
+                dof,
+            });
+        }
         if self.n < 3 || self.m2_x.is_nan() || self.m2_x <= 0.0 {
             return None;
         }
@@ -101,7 +112,7 @@ pub struct Adjusted {
     pub sem: f64,
     /// The fitted slope of `y` on `x`.
     pub slope: f64,
-    /// Degrees of freedom of the residual variance, `n - 2`.
+    /// Degrees of freedom of the residual variance, `n - 2` (`n - 1` where nothing was fitted).
     pub dof: u64,
 }
 
@@ -305,6 +316,45 @@ mod tests {
             assert!(
                 var_plain > 4.0 * var_adj,
                 "{runs} runs: {var_plain} vs {var_adj}"
+            );
+        }
+    }
+
+    /// Runs whose `x` is its expectation itself (a stratified size draw's control): the
+    /// estimate is the plain mean, and its interval still covers the truth 68% +- 3% of the
+    /// time with 4 and 8 runs. A constant `x` other than `mu` leaves the slope undetermined.
+    #[test]
+    fn a_control_at_its_expectation_gives_the_plain_mean_with_an_honest_interval() {
+        let (mu_x, mu_y, sd) = (1.0, 0.17, 0.003);
+        let mut g = Normal(777);
+        for runs in [4usize, 8] {
+            let reps = 2000;
+            let mut covered = 0;
+            for _ in 0..reps {
+                let mut c = CoRunning::default();
+                let ys: Vec<f64> = (0..runs).map(|_| mu_y + sd * g.next()).collect();
+                for &y in &ys {
+                    c.push(mu_x, y);
+                }
+                let a = c.adjusted(mu_x).expect("nothing to fit: the plain mean");
+                let plain = Running::of(&ys);
+                assert!(
+                    (a.mean - plain.mean).abs() <= 1e-15,
+                    "{} {}",
+                    a.mean,
+                    plain.mean
+                );
+                assert_eq!(a.dof, runs as u64 - 1);
+                assert!((a.sem - plain.sem() * t_one_sigma(a.dof)).abs() <= 1e-15);
+                if (a.mean - mu_y).abs() <= a.sem {
+                    covered += 1;
+                }
+                assert!(c.adjusted(mu_x + 0.01).is_none());
+            }
+            let cover = covered as f64 / reps as f64;
+            assert!(
+                (cover - 0.6827).abs() < 0.03,
+                "{runs} runs: coverage {cover}"
             );
         }
     }
