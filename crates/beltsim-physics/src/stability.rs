@@ -6,6 +6,8 @@
 //! at or below 1. The map is built by running the kernel's own per-element predictor and
 //! corrector ([`crate::integrator`]) on unit vectors, so the analysis cannot drift from the code.
 
+use std::cell::RefCell;
+
 use nalgebra::{DMatrix, Matrix3, Matrix5, Matrix6};
 use serde::Serialize;
 
@@ -475,6 +477,28 @@ fn steps_per_cycle_for(dt_max: f64, period: f64) -> u64 {
 /// Returns the report (with `dt_s` and `steps_per_cycle` filled in), or the refusal when the
 /// step is past a bound and the check is on.
 pub fn analyze(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Refusal> {
+    // A pure function of its inputs, asked twice for one run (the scene's check, then the
+    // setup) and costing about 10 ms of CPU: the thread's last answer is kept.
+    thread_local! {
+        static LAST: RefCell<Option<Analysed>> = const { RefCell::new(None) };
+    }
+    LAST.with(|last| {
+        if let Some((m, p, answer)) = &*last.borrow() {
+            if m == model && p == protocol {
+                return answer.clone();
+            }
+        }
+        let answer = analyze_afresh(model, protocol);
+        *last.borrow_mut() = Some((model.clone(), protocol.clone(), answer.clone()));
+        answer
+    })
+}
+
+/// The inputs of an analysis and its answer.
+type Analysed = (Model, Protocol, Result<StabilityReport, Refusal>);
+
+/// [`analyze`] without the memo.
+fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Refusal> {
     let scheme = protocol.scheme;
     let coordination = protocol.guards.coordination;
     let damping_coordination = protocol.guards.damping_coordination;
