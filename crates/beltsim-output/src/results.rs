@@ -19,7 +19,8 @@ use crate::tabular;
 pub struct Row {
     /// Point index.
     pub point: u32,
-    /// Axis values of the point, as text, in the order of `Plan::axes`.
+    /// Axis values of the point, as text, in the order of `Plan::axes`: a string value without
+    /// its TOML quotes (`stratified`), anything else as the study file gives it.
     pub params: Vec<String>,
     /// "vx" (m/s), "rho" (1/`<d>`^2) or "ux" (m/s).
     pub observable: String,
@@ -179,7 +180,7 @@ pub fn collect_runs(
 pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
     let mut out = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
-        let params: Vec<String> = p.coords.iter().map(|(_, v)| v.clone()).collect();
+        let params: Vec<String> = p.coords.iter().map(|(_, v)| shown(v)).collect();
         if s.vx.n == 0 {
             continue;
         }
@@ -224,6 +225,16 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
         }
     }
     out
+}
+
+/// An axis value as the results show it: the point's TOML text, a plain string literal
+/// (`"stratified"`) without its quotes, so that a table cell reads `stratified` and not
+/// `"""stratified"""`.
+fn shown(v: &str) -> String {
+    match v.strip_prefix('"').and_then(|s| s.strip_suffix('"')) {
+        Some(inner) if !inner.contains(['"', '\\']) => inner.to_string(),
+        _ => v.to_string(),
+    }
 }
 
 /// JSON writes NaN (an undefined standard error, e.g. of one seed) as null: read it back as NaN.

@@ -646,3 +646,55 @@ fn figure_studies_write_their_pictures() {
     assert!(!out.join("profile_rho.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A sweep over `particles.size_draw`: the results name the draws as plain text, and the
+/// stratified point's size-adjusted mean is its plain mean (its control variate is the law's
+/// mean itself), with the standard error widened on n - 1 degrees of freedom, while the
+/// independent point's is fitted.
+#[test]
+fn a_sweep_over_the_size_draw_names_it_and_adjusts_only_independent_draws() {
+    let dir = tmp("draws");
+    let scene = common::root().join("configs/paper/scenes/default.toml");
+    let study = dir.join("draws.toml");
+    std::fs::write(
+        &study,
+        format!(
+            "[study]\nname = \"draws\"\nscene = \"{}\"\nseeds = 4\n\
+             set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles=4\", \
+             \"protocol.settle_max_s=0.3\", \"output.bin_count=15\"]\n\n\
+             [[axis]]\nkey = \"particles.size_draw\"\nvalues = [\"independent\", \"stratified\"]\n",
+            scene.display()
+        ),
+    )
+    .expect("write study");
+    let out = dir.join("out");
+    run_study(&study, &out, 2);
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    assert_eq!(header[1], "particles.size_draw", "{header:?}");
+    let vx: Vec<Vec<&str>> = csv
+        .lines()
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|c| c.get(2) == Some(&"vx"))
+        .collect();
+    assert_eq!(vx.len(), 2);
+    assert_eq!((vx[0][1], vx[1][1]), ("independent", "stratified"), "{csv}");
+    let rows = results_json(&out)["rows"].as_array().expect("rows").clone();
+    let row = |draw: &str| {
+        rows.iter()
+            .find(|r| r["observable"] == "vx" && r["params"][0] == draw)
+            .unwrap_or_else(|| panic!("no vx row for {draw}: {rows:?}"))
+            .clone()
+    };
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    let s = row("stratified");
+    assert_eq!(f(&s, "mean_cv"), f(&s, "mean"), "{s}");
+    let widened = f(&s, "sem") * beltsim_stats::control::t_one_sigma(3);
+    assert!((f(&s, "sem_cv") - widened).abs() <= 1e-12 * widened, "{s}");
+    let i = row("independent");
+    assert!(
+        f(&i, "mean_cv").is_finite() && f(&i, "sem_cv").is_finite(),
+        "{i}"
+    );
+    assert_ne!(f(&i, "mean_cv"), f(&i, "mean"), "a fitted adjustment: {i}");
+}

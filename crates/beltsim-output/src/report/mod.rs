@@ -307,8 +307,10 @@ fn point_table(plan: &Plan, res: &Results) -> String {
          seeds; the size-adjusted mean corrects each seed by its packing's realized mean \
          diameter, whose expectation is known (a control variate, from 3 seeds; its error \
          includes the fit's and is a 68% interval also for few seeds; an adaptive study stops \
-         on it); the within-run error is the blocking error of the runs' time averages, \
-         sqrt(Σ sem_i²)/n. The same numbers as <code>results.csv</code>.</p>\n",
+         on it; with stratified size draws, <code>particles.size_draw = \"stratified\"</code>, \
+         there is nothing to correct and it is the plain mean); the within-run error is the \
+         blocking error of the runs' time averages, sqrt(Σ sem_i²)/n. The same numbers as \
+         <code>results.csv</code>.</p>\n",
     );
     s += &table("vx-table", &head, &rows);
     s
