@@ -46,6 +46,10 @@ pub struct VerletList {
     /// Fill cursor of every cell during the counting sort.
     #[serde(skip)]
     cell_fill: Vec<u32>,
+    /// x, z and radius of the discs in cell order (`order`) during a build (m): the pair
+    /// search reads them contiguously instead of through `order`.
+    #[serde(skip)]
+    sorted: SortedDiscs,
     /// Number of builds so far.
     pub builds: u64,
 }
@@ -78,6 +82,11 @@ impl VerletList {
             cell_of: Vec::with_capacity(n),
             cell_start: Vec::with_capacity(4 * n + 64),
             cell_fill: Vec::with_capacity(4 * n + 64),
+            sorted: SortedDiscs {
+                x: Vec::with_capacity(n),
+                z: Vec::with_capacity(n),
+                r: Vec::with_capacity(n),
+            },
             builds: 0,
         }
     }
@@ -115,6 +124,9 @@ impl VerletList {
         for (v, r) in [
             (&mut self.pair_sum, &room.pair_sum),
             (&mut self.pair_meff, &room.pair_meff),
+            (&mut self.sorted.x, &room.sorted.x),
+            (&mut self.sorted.z, &room.sorted.z),
+            (&mut self.sorted.r, &room.sorted.r),
         ] {
             v.reserve(r.capacity().saturating_sub(v.len()));
         }
@@ -198,19 +210,48 @@ impl VerletList {
             self.cell_fill[c] += 1;
         }
 
+        // The discs' positions and radii in cell order; the pairs are found, and recorded in
+        // the same order as through `order` itself, with the same arithmetic.
+        let mut sorted = std::mem::take(&mut self.sorted);
+        sorted.x.clear();
+        sorted.z.clear();
+        sorted.r.clear();
+        for &i in &self.order {
+            let i = i as usize;
+            sorted.x.push(x[i]);
+            sorted.z.push(z[i]);
+            sorted.r.push(radius[i]);
+        }
+        let mut found = Found {
+            i: std::mem::take(&mut self.pair_i),
+            j: std::mem::take(&mut self.pair_j),
+            len: 0,
+            sum: std::mem::take(&mut self.pair_sum),
+            meff: std::mem::take(&mut self.pair_meff),
+        };
+        let room = found.i.capacity();
+        found.i.resize(room, 0);
+        found.j.resize(room, 0);
+        let search = Search {
+            order: &self.order,
+            x: &sorted.x,
+            z: &sorted.z,
+            r: &sorted.r,
+            width: g.width,
+            half_width,
+            skin,
+        };
+        let start = &self.cell_start;
         for cx in 0..columns {
             for cz in 0..rows {
                 let c = cx * rows + cz;
-                let (a0, a1) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+                let (a0, a1) = (start[c] as usize, start[c + 1] as usize);
                 if a0 == a1 {
                     continue;
                 }
                 // Within the cell.
                 for a in a0..a1 {
-                    for b in a + 1..a1 {
-                        let (i, j) = (self.order[a] as usize, self.order[b] as usize);
-                        self.try_pair(i, j, x, z, radius, mass, g.width, half_width, skin);
-                    }
+                    search.scan(a, a + 1..a1, &mut found);
                 }
                 // Half stencil: east, and the three cells of the row above.
                 let col = |column: usize| column * rows;
@@ -222,16 +263,19 @@ impl VerletList {
                     others[3] = col((cx + 1) % columns) + cz + 1;
                 }
                 for &o in others.iter().filter(|&&o| o != usize::MAX) {
-                    let (b0, b1) = (self.cell_start[o] as usize, self.cell_start[o + 1] as usize);
+                    let (b0, b1) = (start[o] as usize, start[o + 1] as usize);
                     for a in a0..a1 {
-                        for b in b0..b1 {
-                            let (i, j) = (self.order[a] as usize, self.order[b] as usize);
-                            self.try_pair(i, j, x, z, radius, mass, g.width, half_width, skin);
-                        }
+                        search.scan(a, b0..b1, &mut found);
                     }
                 }
             }
         }
+        found.finish(radius, mass);
+        self.pair_i = found.i;
+        self.pair_j = found.j;
+        self.pair_sum = found.sum;
+        self.pair_meff = found.meff;
+        self.sorted = sorted;
     }
 
     /// Record the pair `(i, j)` if the discs are closer than `r_i + r_j + skin` (all m).
@@ -259,6 +303,83 @@ impl VerletList {
             // As the force loop computed them per step (sums and products commute exactly).
             self.pair_sum.push(radius[a] + radius[b]);
             self.pair_meff.push(mass[a] * mass[b] / (mass[a] + mass[b]));
+        }
+    }
+}
+
+/// Positions and radii in cell order, scratch of a build.
+#[derive(Clone, Debug, Default)]
+struct SortedDiscs {
+    x: Vec<f64>,
+    z: Vec<f64>,
+    r: Vec<f64>,
+}
+
+/// The pairs a build has found so far (the list's four pair arrays): `i` and `j` hold `len`
+/// pairs, and room past them.
+struct Found {
+    i: Vec<u32>,
+    j: Vec<u32>,
+    len: usize,
+    sum: Vec<f64>,
+    meff: Vec<f64>,
+}
+
+/// What the cell search reads: the discs in cell order (`order[a]` is the disc in slot `a`).
+struct Search<'a> {
+    order: &'a [u32],
+    x: &'a [f64],
+    z: &'a [f64],
+    r: &'a [f64],
+    width: f64,
+    half_width: f64,
+    skin: f64,
+}
+
+impl Search<'_> {
+    /// Record the pairs of slot `a` with the slots `bs`, as [`VerletList::try_pair`] would
+    /// for the discs in them, in the order of `bs`, with the same arithmetic: each candidate
+    /// is written at `found.len` and kept by advancing `len` by the test's outcome, without a
+    /// branch (the outcome is close to random, about one candidate in six). The pairs' sums
+    /// and reduced masses follow in [`Found::finish`].
+    #[inline(always)]
+    fn scan(&self, a: usize, bs: std::ops::Range<usize>, found: &mut Found) {
+        let (xa, za, ra) = (self.x[a], self.z[a], self.r[a]);
+        let ia = self.order[a];
+        let need = found.len + bs.len();
+        if found.i.len() < need {
+            found.i.resize(need.max(2 * found.i.len()), 0);
+            found.j.resize(found.i.len(), 0);
+        }
+        let (xs, zs, rs) = (
+            &self.x[bs.clone()],
+            &self.z[bs.clone()],
+            &self.r[bs.clone()],
+        );
+        let ids = &self.order[bs];
+        for (((&xb, &zb), &rb), &ib) in xs.iter().zip(zs).zip(rs).zip(ids) {
+            let dx = min_image(xb - xa, self.width, self.half_width);
+            let dz = zb - za;
+            let c = ra + rb + self.skin;
+            let keep = dx * dx + dz * dz < c * c;
+            found.i[found.len] = ia.min(ib);
+            found.j[found.len] = ia.max(ib);
+            found.len += keep as usize;
+        }
+    }
+}
+
+impl Found {
+    /// Trim the pairs to those kept and give each its `r_i + r_j` and reduced mass, as the
+    /// force loop computed them per step (sums and products commute exactly).
+    fn finish(&mut self, radius: &[f64], mass: &[f64]) {
+        self.i.truncate(self.len);
+        self.j.truncate(self.len);
+        for (&p, &q) in self.i.iter().zip(&self.j) {
+            let (p, q) = (p as usize, q as usize);
+            self.sum.push(radius[p] + radius[q]);
+            let (mp, mq) = (mass[p], mass[q]);
+            self.meff.push(mp * mq / (mp + mq));
         }
     }
 }
