@@ -201,8 +201,15 @@ def main():
         cols = [xs, [r["x2"] for r in runs], [r["x3"] for r in runs]]
         rs = [fit(c, vx)["r"] for c in cols]
         r2, r2_adj = r_squared(cols, vx)
+        rho_r2s = []  # each dense rho bin against the three moments together
+        for k in range(len(runs[0]["rho"] or [])):
+            yk = [r["rho"][k] for r in runs]
+            if st.mean(yk) > 0.1 and st.pstdev(yk) > 0:
+                rho_r2s.append(r_squared(cols, yk))
+        rho_moments = (f"{st.median(a for a, _ in rho_r2s):.2f} | "
+                       f"{st.median(b for _, b in rho_r2s):+.2f}") if rho_r2s else "- | -"
         moment_rows.append(f"| {f} | {seeds} | {rs[0]:+.2f} | {rs[1]:+.2f} | {rs[2]:+.2f} | "
-                           f"{r2:.2f} | {r2_adj:+.2f} |")
+                           f"{r2:.2f} | {r2_adj:+.2f} | {rho_moments} |")
         if a.stratified:
             strat = ensemble(a, out, f, seeds, a.set + ["particles.size_draw=stratified"])
             sv = [r["vx"] for r in strat]
@@ -230,8 +237,9 @@ def main():
           "share of its variance that all three explain together:")
     print()
     print("| f [Hz] | seeds | r(V_x, mean d) | r(V_x, mean d^2) | r(V_x, mean d^3) | "
-          "R^2 on (d, d^2, d^3) | adjusted R^2 |")
-    print("|---|---|---|---|---|---|---|")
+          "R^2 on (d, d^2, d^3) | adjusted R^2 | median R^2 of the rho bins > 0.1 on (d, d^2, d^3) "
+          "| adjusted |")
+    print("|---|---|---|---|---|---|---|---|---|")
     print("\n".join(moment_rows))
     if strat_rows:
         print()
