@@ -46,8 +46,8 @@ pub struct VerletList {
     /// Fill cursor of every cell during the counting sort.
     #[serde(skip)]
     cell_fill: Vec<u32>,
-    /// x, z and radius of the discs in cell order (`order`) during a build (m): the pair
-    /// search reads them contiguously instead of through `order`.
+    /// x, z and radius of the discs in `order` during a build (m): the pair search reads them
+    /// contiguously instead of through `order`.
     #[serde(skip)]
     sorted: SortedDiscs,
     /// Number of builds so far.
@@ -164,54 +164,17 @@ impl VerletList {
             }
         }
 
-        if columns < 3 || n < 32 {
-            // Too narrow for a 3-cell stencil, or too few discs to pay for cells: all pairs.
+        // Too narrow for a 3-cell stencil, or too few discs to pay for cells: all pairs, in
+        // index order.
+        let grid = if columns < 3 || n < 32 {
             self.order.extend(0..n as u32);
-            for i in 0..n {
-                for j in i + 1..n {
-                    self.try_pair(i, j, x, z, radius, mass, g.width, half_width, skin);
-                }
-            }
-            return;
-        }
+            None
+        } else {
+            Some(self.sort_into_cells(x, z, g.width, columns, min_cell_side))
+        };
 
-        let (zmin, zmax) = z
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            });
-        let max_rows = 4 * n + 16;
-        let rows = (((zmax - zmin) / min_cell_side).floor() as usize + 1).clamp(1, max_rows);
-        let cell_width = g.width / columns as f64;
-        let inv_cell_width = 1.0 / cell_width;
-        let inv_cell_height = 1.0 / min_cell_side;
-        let cells = columns * rows;
-
-        self.cell_of.clear();
-        self.cell_start.clear();
-        self.cell_start.resize(cells + 1, 0);
-        for i in 0..n {
-            let cx = ((x[i] * inv_cell_width) as usize).min(columns - 1);
-            let cz = (((z[i] - zmin) * inv_cell_height) as usize).min(rows - 1);
-            let c = cx * rows + cz;
-            self.cell_of.push(c as u32);
-            self.cell_start[c + 1] += 1;
-        }
-        for c in 0..cells {
-            self.cell_start[c + 1] += self.cell_start[c];
-        }
-        // Counting sort into `order` (stable, so the build is deterministic).
-        self.order.resize(n, 0);
-        self.cell_fill.clear();
-        self.cell_fill.extend_from_slice(&self.cell_start[..cells]);
-        for i in 0..n {
-            let c = self.cell_of[i] as usize;
-            self.order[self.cell_fill[c] as usize] = i as u32;
-            self.cell_fill[c] += 1;
-        }
-
-        // The discs' positions and radii in cell order; the pairs are found, and recorded in
-        // the same order as through `order` itself, with the same arithmetic.
+        // The discs' positions and radii in `order`, so that the pair search reads them
+        // contiguously.
         let mut sorted = std::mem::take(&mut self.sorted);
         sorted.x.clear();
         sorted.z.clear();
@@ -241,34 +204,9 @@ impl VerletList {
             half_width,
             skin,
         };
-        let start = &self.cell_start;
-        for cx in 0..columns {
-            for cz in 0..rows {
-                let c = cx * rows + cz;
-                let (a0, a1) = (start[c] as usize, start[c + 1] as usize);
-                if a0 == a1 {
-                    continue;
-                }
-                // Within the cell.
-                for a in a0..a1 {
-                    search.scan(a, a + 1..a1, &mut found);
-                }
-                // Half stencil: east, and the three cells of the row above.
-                let col = |column: usize| column * rows;
-                let east = col((cx + 1) % columns) + cz;
-                let mut others = [east, usize::MAX, usize::MAX, usize::MAX];
-                if cz + 1 < rows {
-                    others[1] = col((cx + columns - 1) % columns) + cz + 1;
-                    others[2] = col(cx) + cz + 1;
-                    others[3] = col((cx + 1) % columns) + cz + 1;
-                }
-                for &o in others.iter().filter(|&&o| o != usize::MAX) {
-                    let (b0, b1) = (start[o] as usize, start[o + 1] as usize);
-                    for a in a0..a1 {
-                        search.scan(a, b0..b1, &mut found);
-                    }
-                }
-            }
+        match grid {
+            None => search.all_pairs(&mut found),
+            Some(rows) => search.cells(&self.cell_start, columns, rows, &mut found),
         }
         found.finish(radius, mass);
         self.pair_i = found.i;
@@ -278,36 +216,57 @@ impl VerletList {
         self.sorted = sorted;
     }
 
-    /// Record the pair `(i, j)` if the discs are closer than `r_i + r_j + skin` (all m).
-    #[allow(clippy::too_many_arguments)]
+    /// Bin the discs into `columns` columns of the periodic `width` (m) and rows of height
+    /// `cell_height` (m) from the lowest disc up, column by column, and counting-sort them into
+    /// `order` (stable, so that the build is deterministic). Returns the number of rows.
     #[inline(always)]
-    fn try_pair(
+    fn sort_into_cells(
         &mut self,
-        i: usize,
-        j: usize,
         x: &[f64],
         z: &[f64],
-        radius: &[f64],
-        mass: &[f64],
         width: f64,
-        half_width: f64,
-        skin: f64,
-    ) {
-        let dx = min_image(x[j] - x[i], width, half_width);
-        let dz = z[j] - z[i];
-        let c = radius[i] + radius[j] + skin;
-        if dx * dx + dz * dz < c * c {
-            let (a, b) = if i < j { (i, j) } else { (j, i) };
-            self.pair_i.push(a as u32);
-            self.pair_j.push(b as u32);
-            // As the force loop computed them per step (sums and products commute exactly).
-            self.pair_sum.push(radius[a] + radius[b]);
-            self.pair_meff.push(mass[a] * mass[b] / (mass[a] + mass[b]));
+        columns: usize,
+        cell_height: f64,
+    ) -> usize {
+        let n = x.len();
+        let (zmin, zmax) = z
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        let max_rows = 4 * n + 16;
+        let rows = (((zmax - zmin) / cell_height).floor() as usize + 1).clamp(1, max_rows);
+        let inv_cell_width = 1.0 / (width / columns as f64);
+        let inv_cell_height = 1.0 / cell_height;
+        let cells = columns * rows;
+
+        self.cell_of.clear();
+        self.cell_start.clear();
+        self.cell_start.resize(cells + 1, 0);
+        for i in 0..n {
+            let cx = ((x[i] * inv_cell_width) as usize).min(columns - 1);
+            let cz = (((z[i] - zmin) * inv_cell_height) as usize).min(rows - 1);
+            let c = cx * rows + cz;
+            self.cell_of.push(c as u32);
+            self.cell_start[c + 1] += 1;
         }
+        for c in 0..cells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.order.resize(n, 0);
+        self.cell_fill.clear();
+        self.cell_fill.extend_from_slice(&self.cell_start[..cells]);
+        for i in 0..n {
+            let c = self.cell_of[i] as usize;
+            self.order[self.cell_fill[c] as usize] = i as u32;
+            self.cell_fill[c] += 1;
+        }
+        rows
     }
 }
 
-/// Positions and radii in cell order, scratch of a build.
+/// Positions and radii in `order` (cell order, or index order for the all-pairs search),
+/// scratch of a build.
 #[derive(Clone, Debug, Default)]
 struct SortedDiscs {
     x: Vec<f64>,
@@ -325,7 +284,7 @@ struct Found {
     meff: Vec<f64>,
 }
 
-/// What the cell search reads: the discs in cell order (`order[a]` is the disc in slot `a`).
+/// What the pair search reads: the discs in `order` (`order[a]` is the disc in slot `a`).
 struct Search<'a> {
     order: &'a [u32],
     x: &'a [f64],
@@ -337,11 +296,11 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
-    /// Record the pairs of slot `a` with the slots `bs`, as [`VerletList::try_pair`] would
-    /// for the discs in them, in the order of `bs`, with the same arithmetic: each candidate
-    /// is written at `found.len` and kept by advancing `len` by the test's outcome, without a
-    /// branch (the outcome is close to random, about one candidate in six). The pairs' sums
-    /// and reduced masses follow in [`Found::finish`].
+    /// Record the pairs of slot `a` with the slots `bs` whose discs are closer than
+    /// `r_a + r_b + skin`, in the order of `bs`: each candidate is written at `found.len` and
+    /// kept by advancing `len` by the test's outcome, without a branch (the outcome is close to
+    /// random, about one candidate in six). The pairs' sums and reduced masses follow in
+    /// [`Found::finish`].
     #[inline(always)]
     fn scan(&self, a: usize, bs: std::ops::Range<usize>, found: &mut Found) {
         let (xa, za, ra) = (self.x[a], self.z[a], self.r[a]);
@@ -365,6 +324,51 @@ impl Search<'_> {
             found.i[found.len] = ia.min(ib);
             found.j[found.len] = ia.max(ib);
             found.len += keep as usize;
+        }
+    }
+
+    /// Every pair, in index order (the search of small or narrow systems; out of line, so that
+    /// the cell search is compiled as before).
+    #[inline(never)]
+    fn all_pairs(&self, found: &mut Found) {
+        let n = self.order.len();
+        for a in 0..n {
+            self.scan(a, a + 1..n, found);
+        }
+    }
+
+    /// Every pair of the cell grid (`columns` x `rows`, column-major, `start[c]` the first slot
+    /// of cell c): per cell, its own pairs, then those with the half stencil of east and the
+    /// three cells of the row above (x periodic).
+    #[inline(always)]
+    fn cells(&self, start: &[u32], columns: usize, rows: usize, found: &mut Found) {
+        for cx in 0..columns {
+            for cz in 0..rows {
+                let c = cx * rows + cz;
+                let (a0, a1) = (start[c] as usize, start[c + 1] as usize);
+                if a0 == a1 {
+                    continue;
+                }
+                // Within the cell.
+                for a in a0..a1 {
+                    self.scan(a, a + 1..a1, found);
+                }
+                // Half stencil: east, and the three cells of the row above.
+                let col = |column: usize| column * rows;
+                let east = col((cx + 1) % columns) + cz;
+                let mut others = [east, usize::MAX, usize::MAX, usize::MAX];
+                if cz + 1 < rows {
+                    others[1] = col((cx + columns - 1) % columns) + cz + 1;
+                    others[2] = col(cx) + cz + 1;
+                    others[3] = col((cx + 1) % columns) + cz + 1;
+                }
+                for &o in others.iter().filter(|&&o| o != usize::MAX) {
+                    let (b0, b1) = (start[o] as usize, start[o + 1] as usize);
+                    for a in a0..a1 {
+                        self.scan(a, b0..b1, found);
+                    }
+                }
+            }
         }
     }
 }
