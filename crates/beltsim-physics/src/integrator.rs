@@ -163,6 +163,18 @@ struct Drift<'a> {
     max_drift_sq: f64,
 }
 
+impl<'a> Drift<'a> {
+    /// The check against references for all `n` discs, or `None` where the references do not
+    /// cover them (before the first list build): every disc then counts as moved.
+    fn fitting(x_ref: &'a [f64], z_ref: &'a [f64], max_drift_sq: f64, n: usize) -> Option<Self> {
+        (x_ref.len() == n && z_ref.len() == n).then_some(Self {
+            x_ref,
+            z_ref,
+            max_drift_sq,
+        })
+    }
+}
+
 /// One pass over both axes: per disc, the corrector if `correct` is given, then the predictor
 /// with its drift check if `predict` is given. Every caller passes them as constants, so each
 /// inlined copy keeps only its own steps. Returns whether some disc moved past the drift (or
@@ -219,16 +231,10 @@ pub fn predict_both<S: SchemeKind>(
     z_ref: &[f64],
     max_drift_sq: f64,
 ) -> bool {
-    let n = xs.r[0].len();
-    if x_ref.len() != n || z_ref.len() != n {
+    let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
         predict_axis::<S>(xs);
         predict_axis::<S>(zs);
         return true;
-    }
-    let drift = Drift {
-        x_ref,
-        z_ref,
-        max_drift_sq,
     };
     pass::<S>(xs, zs, None, Some(drift))
 }
@@ -272,21 +278,15 @@ pub fn correct_predict_both<S: SchemeKind>(
     z_ref: &[f64],
     max_drift_sq: f64,
 ) -> bool {
-    let n = xs.r[0].len();
-    if x_ref.len() != n || z_ref.len() != n {
+    let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
         correct_both::<S>(xs, zs, fx, fz, half_dt2_over_mass, bias_z);
         return predict_both::<S>(xs, zs, x_ref, z_ref, max_drift_sq);
-    }
+    };
     let correction = Correction {
         fx,
         fz,
         half_dt2_over_mass,
         bias_z,
-    };
-    let drift = Drift {
-        x_ref,
-        z_ref,
-        max_drift_sq,
     };
     pass::<S>(xs, zs, Some(correction), Some(drift))
 }
