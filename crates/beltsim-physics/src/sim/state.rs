@@ -4,8 +4,9 @@
 //! The immutable part (model, protocol, stability analysis, time step, force constants) is not
 //! kept: a restart builds it again from the scene, and the caller checks that the checkpoint
 //! belongs to that scene. Nor are the per-disc constants that follow from the diameters (radii,
-//! masses and the like): the restart has them, and only their storage order (`id`) is kept. Nothing random is drawn after setup (the generator only places the
-//! discs), so no generator state is needed.
+//! masses and the like): the restart has them, and only their storage order (`id`) is kept.
+//! Nothing random is drawn after setup (the generator only places the discs), so no generator
+//! state is needed.
 
 use serde::{Deserialize, Serialize};
 
