@@ -7,7 +7,7 @@ use beltsim_stats::{Adjusted, CoRunning, Running};
 use serde::{Deserialize, Serialize};
 
 use crate::record::RunRecord;
-use crate::run_metrics::SizeDraw;
+use crate::run_metrics::SizeControl;
 
 /// Ensemble statistics of one point, mergeable.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -55,7 +55,7 @@ pub struct Contribution {
     /// u_x per bin (m/s); `None` where no disc was seen.
     pub ux: Vec<Option<f64>>,
     /// Its size draw: realized mean diameter and its expectation (`<d>`).
-    pub size: SizeDraw,
+    pub size: SizeControl,
 }
 
 impl Contribution {

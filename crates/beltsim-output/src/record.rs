@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use beltsim_study::RunSpec;
 
 use crate::envelope;
-use crate::run_metrics::{self, ProfileScale, SizeDraw};
+use crate::run_metrics::{self, ProfileScale, SizeControl};
 
 /// Format version of the run records: 5 since a record lists its attempts and where each
 /// started (checkpoints); 4 added its size draw (the control variate); 3 sealed it with a checksum of its payload ([`crate::envelope`]); 2 added the
@@ -78,7 +78,7 @@ pub struct RunRecord {
     pub mean_diameter_m: f64,
     /// The packing's size draw, known before the run (the control variate of the study's
     /// adjusted means).
-    pub size: SizeDraw,
+    pub size: SizeControl,
 }
 
 /// Path of run `id`'s record in `dir`.

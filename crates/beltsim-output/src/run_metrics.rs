@@ -2,7 +2,7 @@
 //! records and statistics, and the convergence analysis. One home for how profile counts become
 //! densities in `1/<d>^2` and where the bins' centres lie.
 
-use beltsim_physics::{Block, Model, Protocol, RunOutput, Simulation};
+use beltsim_physics::{Block, Model, Protocol, RunOutput, Simulation, SizeDraw};
 use beltsim_stats::blocking;
 use serde::{Deserialize, Serialize};
 
@@ -63,13 +63,13 @@ pub fn vx_sem_within(out: &RunOutput) -> f64 {
     blocking(averaged_vx(out)).map_or(f64::NAN, |b| b.sem)
 }
 
-/// A run's size draw, known before it starts: the realized mean diameter of its packing and that
-/// mean's exact expectation under the size law (uniform in `[d_min, d_max]`), both in `<d>`.
+/// A run's size control, known before it starts: the realized mean diameter of its packing and
+/// that mean's exact expectation under the size law (uniform in `[d_min, d_max]`), both in `<d>`.
 /// The control variate of a study's adjusted means ([`beltsim_stats::control`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SizeDraw {
+pub struct SizeControl {
     /// Mean diameter of the run's discs (`<d>`); for stratified draws
-    /// ([`beltsim_physics::SizeDraw::Stratified`]) its expectation itself, from which the
+    /// ([`SizeDraw::Stratified`]) its expectation itself, from which the
     /// realized mean is at most `(d_max - d_min) / 2N` away by construction: nothing is left
     /// to adjust, and the adjusted mean is the plain one.
     pub mean_d: f64,
@@ -77,7 +77,7 @@ pub struct SizeDraw {
     pub expected_d: f64,
 }
 
-impl SizeDraw {
+impl SizeControl {
     /// The draw of a simulation as set up (before it runs).
     pub fn of(sim: &Simulation) -> Self {
         let m = sim.model();
@@ -85,11 +85,11 @@ impl SizeDraw {
         let discs = sim.discs();
         let expected_d = 0.5 * (m.diameter_min_m + m.diameter_max_m) / d;
         let mean_d = match sim.protocol().size_draw {
-            beltsim_physics::SizeDraw::Independent => {
+            SizeDraw::Independent => {
                 let sum: f64 = discs.iter().map(|x| x.diameter_m / d).sum();
                 sum / discs.len().max(1) as f64
             }
-            beltsim_physics::SizeDraw::Stratified => expected_d,
+            SizeDraw::Stratified => expected_d,
         };
         Self { mean_d, expected_d }
     }

@@ -24,7 +24,7 @@ use beltsim_output::checkpoint::{
     self, checkpoint_path, log_start, read_starts, scene_identity, AttemptStart, Checkpoint,
 };
 use beltsim_output::record::{failure_path, RunRecord, RECORD_VERSION};
-use beltsim_output::run_metrics::SizeDraw;
+use beltsim_output::run_metrics::SizeControl;
 use beltsim_study::{load_plan, RunSpec};
 
 /// Exit code of a run stopped by a guard (deterministic: retrying gives the same result).
@@ -68,7 +68,7 @@ pub fn run(args: &WorkerArgs) -> Result<i32> {
     let bins = protocol.recording.bin_count;
     let sim = Simulation::new(model.clone(), protocol.clone())
         .map_err(|e| anyhow!("run {}: {e}", spec.id))?;
-    let size = SizeDraw::of(&sim);
+    let size = SizeControl::of(&sim);
     let identity = scene_identity(&model, &protocol)?;
     let (mut run, wall_before, start) = resume_or_start(&args.dir, &spec, &identity, sim);
     log_start(&args.dir, spec.id, &start)?;

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use beltsim_output::results;
-use beltsim_output::run_metrics::SizeDraw;
+use beltsim_output::run_metrics::SizeControl;
 use beltsim_output::{PointStats, RunRecord, RECORD_VERSION};
 use beltsim_physics::{RunOutput, Simulation};
 use beltsim_scene::Scene;
@@ -58,7 +58,7 @@ fn record(plan: &Plan, r: &RunSpec, output: RunOutput) -> RunRecord {
         .expect("scene")
         .scene;
     let (m, p) = scene.to_kernel();
-    let size = SizeDraw::of(&Simulation::new(m.clone(), p.clone()).expect("setup"));
+    let size = SizeControl::of(&Simulation::new(m.clone(), p.clone()).expect("setup"));
     RunRecord {
         version: RECORD_VERSION,
         run: r.clone(),
