@@ -16,8 +16,8 @@ use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSI
 mod common;
 
 use common::{
-    beltsim, kill9, results_json, resume, root, signal, signal_group, spawn_study, study, wait_for,
-    workers_of,
+    beltsim, kill9, results_json, resume, root, signal, signal_group, spawn_study, study,
+    study_over, wait_for, workers_of,
 };
 
 fn tmp(name: &str) -> PathBuf {
@@ -654,19 +654,8 @@ fn figure_studies_write_their_pictures() {
 #[test]
 fn a_sweep_over_the_size_draw_names_it_and_adjusts_only_independent_draws() {
     let dir = tmp("draws");
-    let scene = common::root().join("configs/paper/scenes/default.toml");
-    let study = dir.join("draws.toml");
-    std::fs::write(
-        &study,
-        format!(
-            "[study]\nname = \"draws\"\nscene = \"{}\"\nseeds = 4\n\
-             set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles=4\", \
-             \"protocol.settle_max_s=0.3\", \"output.bin_count=15\"]\n\n\
-             [[axis]]\nkey = \"particles.size_draw\"\nvalues = [\"independent\", \"stratified\"]\n",
-            scene.display()
-        ),
-    )
-    .expect("write study");
+    let values = "\"independent\", \"stratified\"";
+    let study = study_over(&dir, "draws", "particles.size_draw", values, 4, 4);
     let out = dir.join("out");
     run_study(&study, &out, 2);
     let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");

@@ -27,15 +27,34 @@ pub fn tmp(suite: &str, name: &str) -> PathBuf {
 /// A study file in `dir`: the paper's scene at `freqs` x `seeds`, short runs of `cycles`
 /// averaged cycles.
 pub fn study(dir: &Path, name: &str, freqs: &[f64], seeds: u32, cycles: u64) -> PathBuf {
-    let scene = root().join("configs/paper/scenes/default.toml");
     let values: Vec<String> = freqs.iter().map(|f| format!("{f:.1}")).collect();
+    study_over(
+        dir,
+        name,
+        "belt.frequency_hz",
+        &values.join(", "),
+        seeds,
+        cycles,
+    )
+}
+
+/// A study file in `dir`: the paper's scene swept over `key` at `values` (TOML, without the
+/// brackets) x `seeds`, short runs of `cycles` averaged cycles.
+pub fn study_over(
+    dir: &Path,
+    name: &str,
+    key: &str,
+    values: &str,
+    seeds: u32,
+    cycles: u64,
+) -> PathBuf {
+    let scene = root().join("configs/paper/scenes/default.toml");
     let text = format!(
         "[study]\nname = \"{name}\"\nscene = \"{}\"\nseeds = {seeds}\nretries = 2\n\
          set = [\"protocol.transient_cycles=2\", \"protocol.average_cycles={cycles}\", \
          \"protocol.settle_max_s=0.3\", \"output.bin_count=15\"]\n\n\
-         [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [{}]\n",
+         [[axis]]\nkey = \"{key}\"\nvalues = [{values}]\n",
         scene.display(),
-        values.join(", ")
     );
     let p = dir.join(format!("{name}.toml"));
     std::fs::write(&p, text).expect("write study");
