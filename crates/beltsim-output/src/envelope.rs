@@ -1,8 +1,8 @@
-//! The sealed form of beltsim's binary files (run records, checkpoints, partial aggregates): the format
-//! version, a CRC-32 of the payload and the payload, in bincode. A file of another version is
-//! named as such before anything else is decoded, and a corrupt one (a torn write, a flipped
-//! bit, random bytes) is recognised by its checksum, not by whatever its bytes happen to decode
-//! to.
+//! The sealed form of beltsim's binary files (run records, checkpoints, partial aggregates):
+//! the format version, a CRC-32 of the payload and the payload, in bincode. A file of another
+//! version is named as such before anything else is decoded, and a corrupt one (a torn write, a
+//! flipped bit, random bytes) is recognised by its checksum, not by whatever its bytes happen to
+//! decode to.
 
 use std::path::Path;
 
