@@ -188,10 +188,8 @@ mod tests {
     }
 
     fn mean_sd(v: &[f64]) -> (f64, f64) {
-        let n = v.len() as f64;
-        let m = v.iter().sum::<f64>() / n;
-        let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
-        (m, var.sqrt())
+        let r = beltsim_stats::Running::of(v);
+        (r.mean, r.variance().sqrt())
     }
 
     #[test]
