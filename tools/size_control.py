@@ -172,6 +172,8 @@ def main():
     ap.add_argument("--stratified", action="store_true",
                     help="also run every seed with particles.size_draw=stratified and compare")
     a = ap.parse_args()
+    if a.code == "lammps" and (a.set or a.stratified):
+        ap.error("--set and --stratified are beltsim's scene keys; LAMMPS runs tools/lammps as it is")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     main_rows, moment_rows, strat_rows, notes = [], [], [], []
@@ -182,11 +184,12 @@ def main():
         xs = [r["x"] for r in runs]
         vx = [r["vx"] for r in runs]
         v = fit(xs, vx)
-        r2s = []
+        dense = []  # the rho bins with rho > 0.1, each across the seeds
         for k in range(len(runs[0]["rho"] or [])):
             yk = [r["rho"][k] for r in runs]
             if st.mean(yk) > 0.1 and st.pstdev(yk) > 0:
-                r2s.append(fit(xs, yk)["r"] ** 2)
+                dense.append(yk)
+        r2s = [fit(xs, yk)["r"] ** 2 for yk in dense]
         wall = st.mean(r["wall"] for r in runs)
         n_plain = (v["sd"] / TARGET) ** 2
         n_cv = (v["sd_res"] / TARGET) ** 2 + 2  # two degrees of freedom go to the fit
@@ -201,11 +204,7 @@ def main():
         cols = [xs, [r["x2"] for r in runs], [r["x3"] for r in runs]]
         rs = [fit(c, vx)["r"] for c in cols]
         r2, r2_adj = r_squared(cols, vx)
-        rho_r2s = []  # each dense rho bin against the three moments together
-        for k in range(len(runs[0]["rho"] or [])):
-            yk = [r["rho"][k] for r in runs]
-            if st.mean(yk) > 0.1 and st.pstdev(yk) > 0:
-                rho_r2s.append(r_squared(cols, yk))
+        rho_r2s = [r_squared(cols, yk) for yk in dense]  # against the three moments together
         rho_moments = (f"{st.median(a for a, _ in rho_r2s):.2f} | "
                        f"{st.median(b for _, b in rho_r2s):+.2f}") if rho_r2s else "- | -"
         moment_rows.append(f"| {f} | {seeds} | {rs[0]:+.2f} | {rs[1]:+.2f} | {rs[2]:+.2f} | "
@@ -217,15 +216,15 @@ def main():
             s_sem = s_sd / math.sqrt(len(sv))
             # The draw does not change what a run costs: one pooled core time per run for
             # the three estimators, so that the machine's drift does not enter their ratios.
-            wall = st.mean(r["wall"] for r in runs + strat)
+            pooled = st.mean(r["wall"] for r in runs + strat)
             diff = s_mean - v["mean"]
             n_strat = (s_sd / TARGET) ** 2
             strat_rows.append(
                 f"| {f} | {seeds} + {seeds} | {v['plain']:.5f} ± {v['plain_sem']:.5f} | "
                 f"{v['mean']:.5f} ± {v['sem']:.5f} | {s_mean:.5f} ± {s_sem:.5f} | "
                 f"{diff:+.5f} ({diff / math.hypot(s_sem, v['sem']):+.2f}) | "
-                f"{v['sd']:.5f} / {s_sd:.5f} | {n_plain * wall:.0f} | {n_cv * wall:.0f} | "
-                f"{n_strat * wall:.0f} | {n_plain / n_strat:.2f} |")
+                f"{v['sd']:.5f} / {s_sd:.5f} | {n_plain * pooled:.0f} | {n_cv * pooled:.0f} | "
+                f"{n_strat * pooled:.0f} | {n_plain / n_strat:.2f} |")
     print("| f [Hz] | seeds | r(V_x, mean d) | R^2 | V_x plain [m/s] | V_x adjusted [m/s] | "
           "median R^2, rho bins > 0.1 | core-s per run | core-s to 2e-4 m/s, plain | adjusted | ratio |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
