@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use beltsim_study::{Plan, RunSpec};
 
 use crate::atomic::write_atomic;
+use crate::figures::labels;
 use crate::point_stats::PointStats;
 use crate::record::{AttemptStart, RunRecord};
 use crate::tabular;
@@ -180,7 +181,7 @@ pub fn collect_runs(
 pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
     let mut out = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
-        let params: Vec<String> = p.coords.iter().map(|(_, v)| shown(v)).collect();
+        let params: Vec<String> = p.coords.iter().map(|(_, v)| labels::plain(v)).collect();
         if s.vx.n == 0 {
             continue;
         }
@@ -225,16 +226,6 @@ pub fn rows(plan: &Plan, stats: &[PointStats]) -> Vec<Row> {
         }
     }
     out
-}
-
-/// An axis value as the results show it: the point's TOML text, a plain string literal
-/// (`"stratified"`) without its quotes, so that a table cell reads `stratified` and not
-/// `"""stratified"""`.
-fn shown(v: &str) -> String {
-    match v.strip_prefix('"').and_then(|s| s.strip_suffix('"')) {
-        Some(inner) if !inner.contains(['"', '\\']) => inner.to_string(),
-        _ => v.to_string(),
-    }
 }
 
 /// JSON writes NaN (an undefined standard error, e.g. of one seed) as null: read it back as NaN.

@@ -93,11 +93,20 @@ pub fn number(v: f64, unit: &str) -> String {
     format!("{r}").replace('-', "\u{2212}")
 }
 
+/// A value's TOML text as a person reads it: a plain string literal (`"stratified"`) without
+/// its quotes, anything else as written.
+pub fn plain(text: &str) -> String {
+    match text.strip_prefix('"').and_then(|s| s.strip_suffix('"')) {
+        Some(inner) if !inner.contains(['"', '\\']) => inner.to_string(),
+        _ => text.to_string(),
+    }
+}
+
 /// `f = 20 Hz`, `α = π/4`, `d_o = 0.5 ⟨d⟩` for a key and its value as TOML text.
 pub fn value(key: &str, text: &str) -> String {
     let (sym, unit) = symbol(key);
     let Ok(v) = text.parse::<f64>() else {
-        return format!("{sym} = {}", text.trim_matches('"'));
+        return format!("{sym} = {}", plain(text));
     };
     let n = number(v, &unit);
     if unit.is_empty() || (unit == "rad" && n.contains('π')) {
