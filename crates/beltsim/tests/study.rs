@@ -650,7 +650,7 @@ fn figure_studies_write_their_pictures() {
 /// A sweep over `particles.size_draw`: the results name the draws as plain text, and the
 /// stratified point's size-adjusted mean is its plain mean (its control variate is the law's
 /// mean itself), with the standard error widened on n - 1 degrees of freedom, while the
-/// independent point's is fitted.
+/// independent point's is fitted; the V_x figure names the draws on its abscissa.
 #[test]
 fn a_sweep_over_the_size_draw_names_it_and_adjusts_only_independent_draws() {
     let dir = tmp("draws");
@@ -686,4 +686,18 @@ fn a_sweep_over_the_size_draw_names_it_and_adjusts_only_independent_draws() {
         "{i}"
     );
     assert_ne!(f(&i, "mean_cv"), f(&i, "mean"), "a fitted adjustment: {i}");
+    // The V_x figure names the two draws on its abscissa, one tick each (the SVG beside the
+    // PNG: every tick label is a text element).
+    let svg = std::fs::read_to_string(out.join("vx.svg")).expect("vx.svg");
+    let ticks: Vec<&str> = svg
+        .split("</text>")
+        .filter_map(|t| t.rsplit('>').next())
+        .map(str::trim)
+        .filter(|t| *t == "independent" || *t == "stratified")
+        .collect();
+    assert_eq!(
+        ticks,
+        ["independent", "stratified"],
+        "tick labels of vx.svg"
+    );
 }

@@ -64,6 +64,25 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
         .axes
         .first()
         .map_or_else(|| "point".into(), |k| labels::axis(k));
+    // A first axis of words (e.g. `particles.size_draw`) is drawn as named categories, in the
+    // study's order; a study without axes against the point index.
+    let numeric = plan
+        .points
+        .iter()
+        .all(|p| p.numeric.first().copied().flatten().is_some());
+    let mut categories: Vec<String> = Vec::new();
+    if !numeric && !plan.axes.is_empty() {
+        for p in &plan.points {
+            let name = p
+                .coords
+                .first()
+                .map(|(_, v)| labels::plain(v))
+                .unwrap_or_default();
+            if !categories.contains(&name) {
+                categories.push(name);
+            }
+        }
+    }
     let mut curves: Vec<Curve> = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
         if s.vx.n == 0 {
@@ -73,12 +92,16 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
         if label.is_empty() && plan.axes.len() > 1 {
             label = p.panel.clone().unwrap_or_default();
         }
-        let x = p
-            .numeric
-            .first()
-            .copied()
-            .flatten()
-            .unwrap_or(f64::from(p.index));
+        let category = p.coords.first().map(|(_, v)| labels::plain(v));
+        let x = match categories.iter().position(|c| Some(c) == category.as_ref()) {
+            Some(k) => k as f64,
+            None => p
+                .numeric
+                .first()
+                .copied()
+                .flatten()
+                .unwrap_or(f64::from(p.index)),
+        };
         let c = match curves.iter().position(|c| c.label == label) {
             Some(i) => &mut curves[i],
             None => {
@@ -113,7 +136,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     if curves.is_empty() {
         return Ok(());
     }
-    plot::write_png(
+    plot::write_png_over(
         &dir.join("vx.png"),
         &title(
             plan,
@@ -121,6 +144,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
             &format!("V_x{} over {} seeds", estimate_words(adjusted), plan.seeds),
         ),
         &xlabel,
+        &categories,
         "V_x [m/s]",
         &curves,
     )

@@ -166,16 +166,37 @@ pub(super) fn tick_resolving(v: f64, step: f64) -> String {
     }
 }
 
-/// Draw `curves` with `title` and axis descriptions on `root`.
+/// Draw `curves` with `title` and axis descriptions on `root`; `(xlabel, categories)`
+/// describes the abscissa, named by `categories` (the curves' x their indices) where that is
+/// not empty.
 pub(super) fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
-    xlabel: &str,
+    (xlabel, categories): (&str, &[String]),
     ylabel: &str,
     curves: &[Curve],
 ) -> Result<()> {
     root.fill(&WHITE).map_err(backend)?;
-    let x = range(curves.iter().flat_map(|c| c.x.iter().copied()));
+    let x = if categories.is_empty() {
+        range(curves.iter().flat_map(|c| c.x.iter().copied()))
+    } else {
+        (-0.5, categories.len() as f64 - 0.5)
+    };
+    let x_tick = |v: &f64| {
+        if categories.is_empty() {
+            return tick_resolving(*v, (x.1 - x.0) / 8.0);
+        }
+        let k = v.round();
+        match categories.get(k as usize) {
+            Some(name) if (v - k).abs() < 1e-9 && k >= 0.0 => name.clone(),
+            _ => String::new(),
+        }
+    };
+    let x_ticks = if categories.is_empty() {
+        8
+    } else {
+        categories.len()
+    };
     let y = range(
         curves
             .iter()
@@ -198,9 +219,9 @@ pub(super) fn draw<DB: DrawingBackend>(
         .y_desc(ylabel)
         .axis_desc_style(style::text(style::LABEL_PX))
         .label_style(style::text(style::TICK_PX))
-        .x_label_formatter(&|v| tick_resolving(*v, (x.1 - x.0) / 8.0))
+        .x_label_formatter(&x_tick)
         .y_label_formatter(&|v| tick_resolving(*v, (y.1 - y.0) / 8.0))
-        .x_labels(8)
+        .x_labels(x_ticks)
         .y_labels(8)
         .max_light_lines(1)
         .light_line_style(RGBColor(240, 240, 240))
@@ -212,7 +233,7 @@ pub(super) fn draw<DB: DrawingBackend>(
     for (i, c) in curves.iter().enumerate() {
         let col = style::colour(i);
         let line = col.stroke_width(2);
-        for seg in segments(c) {
+        for seg in segments(c).into_iter().filter(|_| categories.is_empty()) {
             chart
                 .draw_series(LineSeries::new(seg, line))
                 .map_err(backend)?;

@@ -44,19 +44,33 @@ pub fn write_png(
     ylabel: &str,
     curves: &[Curve],
 ) -> Result<()> {
+    write_png_over(path, title, xlabel, &[], ylabel, curves)
+}
+
+/// [`write_png`] with named abscissae: where `categories` is not empty, the curves' x are
+/// indices into it, each tick is named, and markers are not joined by lines (the categories
+/// have no order in between).
+pub fn write_png_over(
+    path: &Path,
+    title: &str,
+    xlabel: &str,
+    categories: &[String],
+    ylabel: &str,
+    curves: &[Curve],
+) -> Result<()> {
     style::ensure_font()?;
     let (w, h) = CHART_SIZE;
     let mut px = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut px, (w, h)).into_drawing_area();
-        chart::draw(&root, title, xlabel, ylabel, curves)
+        chart::draw(&root, title, (xlabel, categories), ylabel, curves)
             .with_context(|| format!("drawing {}", path.display()))?;
     }
     write_png_bytes(path, &px, (w, h))?;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
-        chart::draw(&root, title, xlabel, ylabel, curves)
+        chart::draw(&root, title, (xlabel, categories), ylabel, curves)
             .with_context(|| format!("drawing {}", svg_path(path).display()))?;
     }
     write_atomic(&svg_path(path), svg.as_bytes())
