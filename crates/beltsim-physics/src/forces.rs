@@ -7,6 +7,9 @@
 
 use crate::math::min_image;
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]
 pub struct ForceParams {
@@ -93,10 +96,58 @@ pub struct Kinematics<'a> {
     pub vz: &'a [f64],
 }
 
+/// Per-disc data of the belt contact: radius (m), z (m), `v_x dt` and `v_z dt` (m), `1 / d`
+/// (1/m), `m_eff / <m>` against the belt.
+pub(crate) type BeltDiscs<'a> = (
+    &'a [f64],
+    &'a [f64],
+    &'a [f64],
+    &'a [f64],
+    &'a [f64],
+    &'a [f64],
+);
+
+/// The belt's force on disc `i`, which overlaps it by `delta > 0` (m), as `(f_x, f_z)` per
+/// `<m>`; its energies, its overlap and the contact count go to `t`.
+#[inline(always)]
+pub(crate) fn belt_contact<const SHEAR: bool>(
+    t: &mut Tally,
+    p: &ForceParams,
+    belt: BeltState,
+    (_, _, vx, vz, inv_diameter, meff_belt): BeltDiscs<'_>,
+    i: usize,
+    delta: f64,
+) -> (f64, f64) {
+    let meff = meff_belt[i];
+    let dvz = vz[i] - belt.vz_dt;
+    let fzc = p.stiffness * delta - p.damping_normal_over_dt * meff * dvz;
+    t.elastic += 0.5 * p.stiffness * delta * delta;
+    t.dissipated += p.damping_normal_over_dt * meff * dvz * dvz;
+    t.belt_work += fzc * belt.vz_dt;
+    t.belt_contacts += 1;
+    let mut fxc = 0.0;
+    if SHEAR {
+        let dvx = vx[i] - belt.vx_dt;
+        fxc = -p.damping_shear_over_dt * meff * dvx;
+        t.dissipated += p.damping_shear_over_dt * meff * dvx * dvx;
+        t.belt_work += fxc * belt.vx_dt;
+    }
+    let ratio = delta * inv_diameter[i].max(p.inv_d_mean);
+    if ratio > t.max_overlap {
+        t.max_overlap = ratio;
+        t.worst = i as u32;
+    }
+    (fxc, fzc)
+}
+
 /// Evaluate all forces into `fx`, `fz` (overwritten).
 ///
 /// `SHEAR = false` leaves out every tangential term (a scene with `gamma_s = 0`),
 /// `OBSTACLE = false` the obstacle loop; the variants are chosen once at setup.
+///
+/// `wide`, scratch of at least `pair_i.len() + 8` entries, selects the pair loop in explicit
+/// AVX-512F vectors (the same bits as the scalar loop); it is taken only on x86-64, and only
+/// where the CPU runs AVX-512F (otherwise the scalar loop runs).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
@@ -110,6 +161,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     pair_sum: &[f64],
     pair_meff: &[f64],
     near_obstacle: &[u32],
+    wide: Option<&mut [u32]>,
     fx: &mut [f64],
     fz: &mut [f64],
 ) -> Tally {
@@ -120,42 +172,57 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let meff_belt = &discs.meff_belt[..n];
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
+    #[cfg(target_arch = "x86_64")]
+    let wide = wide.filter(|c| c.len() >= pair_i.len() + 8 && avx512::runs());
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide: Option<&mut [u32]> = wide.and(None);
+
     // Belt: virtual disc of diameter <d> under each disc; the normal is always +z, so a centre
     // that dips below the surface is still pushed up. This loop also initialises the forces.
-    for i in 0..n {
-        let delta = radius[i] - (z[i] - belt.z);
-        if delta > 0.0 {
-            let meff = meff_belt[i];
-            let dvz = vz[i] - belt.vz_dt;
-            let fzc = p.stiffness * delta - p.damping_normal_over_dt * meff * dvz;
-            fz[i] = fzc;
-            t.elastic += 0.5 * p.stiffness * delta * delta;
-            t.dissipated += p.damping_normal_over_dt * meff * dvz * dvz;
-            t.belt_work += fzc * belt.vz_dt;
-            t.belt_contacts += 1;
-            if SHEAR {
-                let dvx = vx[i] - belt.vx_dt;
-                let fxc = -p.damping_shear_over_dt * meff * dvx;
-                fx[i] = fxc;
-                t.dissipated += p.damping_shear_over_dt * meff * dvx * dvx;
-                t.belt_work += fxc * belt.vx_dt;
+    let belt_discs = (radius, z, vx, vz, inv_diameter, meff_belt);
+    #[cfg(target_arch = "x86_64")]
+    if wide.is_some() {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU runs AVX-512F and POPCNT (`avx512::runs`, above).
+        unsafe {
+            avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
+        }
+    }
+    if wide.is_none() {
+        for i in 0..n {
+            let delta = radius[i] - (z[i] - belt.z);
+            if delta > 0.0 {
+                (fx[i], fz[i]) = belt_contact::<SHEAR>(&mut t, p, belt, belt_discs, i, delta);
             } else {
                 fx[i] = 0.0;
+                fz[i] = 0.0;
             }
-            let ratio = delta * inv_diameter[i].max(p.inv_d_mean);
-            if ratio > t.max_overlap {
-                t.max_overlap = ratio;
-                t.worst = i as u32;
-            }
-        } else {
-            fx[i] = 0.0;
-            fz[i] = 0.0;
         }
     }
 
     let pairs = pair_i.len();
     let (pair_j, pair_sum, pair_meff) = (&pair_j[..pairs], &pair_sum[..pairs], &pair_meff[..pairs]);
-    for k in 0..pairs {
+    let mut scalar_pairs = pairs;
+    #[cfg(target_arch = "x86_64")]
+    if let Some(contacts) = wide {
+        let kin = Kinematics { x, z, vx, vz };
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU runs AVX-512F and POPCNT (`avx512::runs`, above).
+        unsafe {
+            avx512::pairs::<SHEAR>(
+                &mut t,
+                p,
+                kin,
+                inv_diameter,
+                (pair_i, pair_j, pair_sum, pair_meff),
+                contacts,
+                fx,
+                fz,
+            );
+        }
+        scalar_pairs = 0;
+    }
+    for k in 0..scalar_pairs {
         let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
         let dx = min_image(x[j] - x[i], p.width, p.half_width);
         let dz = z[j] - z[i];

@@ -50,6 +50,10 @@ pub struct VerletList {
     /// contiguously instead of through `order`.
     #[serde(skip)]
     sorted: SortedDiscs,
+    /// Scratch of the force loop's AVX-512 pass ([`crate::forces::evaluate`]'s `wide`): one
+    /// entry per pair and 8 more.
+    #[serde(skip)]
+    pub(crate) touching: Vec<u32>,
     /// Number of builds so far.
     pub builds: u64,
 }
@@ -87,6 +91,7 @@ impl VerletList {
                 z: Vec::with_capacity(n),
                 r: Vec::with_capacity(n),
             },
+            touching: Vec::with_capacity(8 * n),
             builds: 0,
         }
     }
@@ -118,6 +123,7 @@ impl VerletList {
             (&mut self.cell_of, &room.cell_of),
             (&mut self.cell_start, &room.cell_start),
             (&mut self.cell_fill, &room.cell_fill),
+            (&mut self.touching, &room.touching),
         ] {
             v.reserve(r.capacity().saturating_sub(v.len()));
         }
@@ -130,6 +136,7 @@ impl VerletList {
         ] {
             v.reserve(r.capacity().saturating_sub(v.len()));
         }
+        self.touching.resize(pairs + 8, 0);
         Some(self)
     }
 
@@ -214,6 +221,7 @@ impl VerletList {
         self.pair_sum = found.sum;
         self.pair_meff = found.meff;
         self.sorted = sorted;
+        self.touching.resize(self.pair_i.len() + 8, 0);
     }
 
     /// Bin the discs into `columns` columns of the periodic `width` (m) and rows of height

@@ -168,9 +168,31 @@ fn forces_from_the_list_equal_brute_force() {
         &list.pair_sum,
         &list.pair_meff,
         &[],
+        None,
         &mut fx,
         &mut fz,
     );
+    // The pair loop in AVX-512 vectors (where the CPU has them) gives the scalar loop's bits.
+    let mut scratch = vec![0u32; list.pair_i.len() + 8];
+    let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
+    let t_wide = forces::evaluate::<true, false>(
+        &p,
+        belt,
+        None,
+        view,
+        kin,
+        &list.pair_i,
+        &list.pair_j,
+        &list.pair_sum,
+        &list.pair_meff,
+        &[],
+        Some(&mut scratch),
+        &mut wx,
+        &mut wz,
+    );
+    assert_eq!(t_wide, t_list);
+    let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    assert!(bits(&wx) == bits(&fx) && bits(&wz) == bits(&fz));
     // Brute force: every pair.
     let all = brute_pairs(&c, 0.0);
     let (bi, bj): (Vec<u32>, Vec<u32>) = all.into_iter().unzip();
@@ -187,6 +209,7 @@ fn forces_from_the_list_equal_brute_force() {
         &bs,
         &bm,
         &[],
+        None,
         &mut gx,
         &mut gz,
     );
@@ -212,6 +235,7 @@ fn forces_from_the_list_equal_brute_force() {
         &bs,
         &bm,
         &[],
+        None,
         &mut ax,
         &mut az,
     );
