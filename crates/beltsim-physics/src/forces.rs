@@ -9,6 +9,8 @@ use crate::math::min_image;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx512::runs as avx512_runs;
 
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]

@@ -493,21 +493,24 @@ impl Simulation {
                 self.image[i] += k as i64;
             }
         }
-        self.list.build(
+        let wide = self.vectors == Vectors::Avx512;
+        self.list.build_with(
             &self.xs.r[0],
             &self.zs.r[0],
             &self.radius,
             &self.mass,
             &self.list_geometry,
+            wide,
         );
         if n >= SORT_MIN_DISCS && self.list.builds % SORT_EVERY_BUILDS == 1 {
             self.permute_to_list_order();
-            self.list.build(
+            self.list.build_with(
                 &self.xs.r[0],
                 &self.zs.r[0],
                 &self.radius,
                 &self.mass,
                 &self.list_geometry,
+                wide,
             );
         }
         Ok(())

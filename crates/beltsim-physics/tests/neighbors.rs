@@ -70,23 +70,31 @@ fn list_contains_exactly_the_pairs_within_the_cutoff() {
         (1, 400, 20.0, 30.0),
         (2, 3000, 100.0, 40.0),
         (3, 50, 8.0, 4.0),
+        (4, 20, 8.0, 4.0),
+        // About 18 discs to a cell: the wide search's path for cells of more than 8.
+        (5, 400, 20.0, 4.0),
     ] {
         let c = random_config(seed, n, w, h);
         let skin = 0.4 * D;
         let mass = masses(&c);
+        let g = ListGeometry {
+            width: c.width,
+            skin,
+            d_max: 1.5 * D,
+            obstacle: None,
+        };
         let mut list = VerletList::with_capacity(n);
-        list.build(
-            &c.x,
-            &c.z,
-            &c.radius,
-            &mass,
-            &ListGeometry {
-                width: c.width,
-                skin,
-                d_max: 1.5 * D,
-                obstacle: None,
-            },
-        );
+        list.build(&c.x, &c.z, &c.radius, &mass, &g);
+        // The search in AVX-512 vectors (where the CPU has them: the cell search, for cells of
+        // up to 8 discs and of more, and the all-pairs search of fewer than 32 discs) finds the
+        // same pairs in the same order.
+        let mut wide = VerletList::with_capacity(n);
+        wide.build_with(&c.x, &c.z, &c.radius, &mass, &g, true);
+        let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(wide.pair_i, list.pair_i, "seed {seed}");
+        assert_eq!(wide.pair_j, list.pair_j, "seed {seed}");
+        assert_eq!(bits(&wide.pair_sum), bits(&list.pair_sum), "seed {seed}");
+        assert_eq!(bits(&wide.pair_meff), bits(&list.pair_meff), "seed {seed}");
         let mut got: Vec<(u32, u32)> = list
             .pair_i
             .iter()

@@ -22,7 +22,7 @@ const LANES: usize = 8;
 
 /// Whether the CPU runs this loop (AVX-512F and POPCNT).
 #[inline]
-pub(super) fn runs() -> bool {
+pub(crate) fn runs() -> bool {
     std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("popcnt")
 }
 
