@@ -213,7 +213,9 @@ impl VerletList {
             sum: std::mem::take(&mut self.pair_sum),
             meff: std::mem::take(&mut self.pair_meff),
         };
-        let room = found.i.capacity();
+        // Room for the last build's pairs and a quarter more (within the capacity reserved at
+        // setup, so no allocation); the searches make more where a build finds more.
+        let room = (self.touching.len() + self.touching.len() / 4 + 64).min(found.i.capacity());
         found.i.resize(room, 0);
         found.j.resize(room, 0);
         let search = Search {
@@ -341,8 +343,7 @@ impl Search<'_> {
         let ia = self.order[a];
         let need = found.len + bs.len();
         if found.i.len() < need {
-            found.i.resize(need.max(2 * found.i.len()), 0);
-            found.j.resize(found.i.len(), 0);
+            found.grow(need);
         }
         let (xs, zs, rs) = (
             &self.x[bs.clone()],
@@ -388,8 +389,7 @@ impl Search<'_> {
         // Each vector's store writes 8 entries, whatever it keeps.
         let need = found.len + candidates + 8;
         if found.i.len() < need {
-            found.i.resize(need.max(2 * found.i.len()), 0);
-            found.j.resize(found.i.len(), 0);
+            found.grow(need);
         }
         let test = PairTest::new(self);
         let small = slots.len() <= 8 && others.as_ref().is_none_or(|o| o.len() <= 8);
@@ -711,6 +711,15 @@ impl PairTest {
 }
 
 impl Found {
+    /// Room for at least `need` pairs: twice the room so far, within the capacity reserved at
+    /// setup where that is enough (so that a growing list does not allocate).
+    #[inline(never)]
+    fn grow(&mut self, need: usize) {
+        let room = need.max((2 * self.i.len()).min(self.i.capacity()));
+        self.i.resize(room, 0);
+        self.j.resize(room, 0);
+    }
+
     /// Trim the pairs to those kept and give each its `r_i + r_j` and reduced mass, as the
     /// force loop computed them per step (sums and products commute exactly).
     fn finish(&mut self, radius: &[f64], mass: &[f64]) {
