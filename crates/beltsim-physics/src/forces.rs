@@ -4,6 +4,10 @@
 //! scaled form `v dt` (the integrator's `r_1`); the damping constants are divided by `dt` once at
 //! setup, so that no per-contact work is spent on unit conversion. Energies are tallied per step
 //! in units of `<m> m^2/s^2`.
+//!
+//! [`evaluate`] has a scalar pair loop and belt loop, compiled at every vector width of the step
+//! loop, and explicit AVX-512 versions of both (`avx512`), taken where the step loop runs at that
+//! width; they give the same bits.
 
 use crate::math::min_image;
 
@@ -96,6 +100,34 @@ pub struct Kinematics<'a> {
     pub vx: &'a [f64],
     /// `v_z dt` (m).
     pub vz: &'a [f64],
+}
+
+/// The disc-disc contacts' energies of one evaluation, summed in 8 lanes: the contact counted
+/// c-th in list order goes to lane c mod 8, each lane sums in list order, and the lanes are
+/// folded in a fixed order at the end ([`Self::add_to`]). The AVX-512 pair loop sums its
+/// vectors' lanes so and the scalar loop does the same, so that both give the same bits; and
+/// no sum waits on the one before it across more than one contact in 8.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct LaneSums {
+    /// Elastic energies (`<m> m^2/s^2`).
+    pub(crate) elastic: [f64; 8],
+    /// Energies dissipated, normal then shear per contact (`<m> m^2/s^2`).
+    pub(crate) dissipated: [f64; 8],
+}
+
+impl LaneSums {
+    /// `((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7))`.
+    #[inline(always)]
+    fn fold(v: &[f64; 8]) -> f64 {
+        ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]))
+    }
+
+    /// Add the folded sums to `t`.
+    #[inline(always)]
+    pub(crate) fn add_to(&self, t: &mut Tally) {
+        t.elastic += Self::fold(&self.elastic);
+        t.dissipated += Self::fold(&self.dissipated);
+    }
 }
 
 /// Per-disc data of the belt contact: radius (m), z (m), `v_x dt` and `v_z dt` (m), `1 / d`
@@ -224,6 +256,8 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         }
         scalar_pairs = 0;
     }
+    let mut sums = LaneSums::default();
+    let mut contact = 0usize;
     for k in 0..scalar_pairs {
         let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
         let dx = min_image(x[j] - x[i], p.width, p.half_width);
@@ -244,15 +278,17 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         let fn_ = -p.stiffness * delta - p.damping_normal_over_dt * meff * vn;
         let mut fxi = fn_ * nx;
         let mut fzi = fn_ * nz;
-        t.elastic += 0.5 * p.stiffness * delta * delta;
-        t.dissipated += p.damping_normal_over_dt * meff * vn * vn;
+        let lane = contact % 8;
+        contact += 1;
+        sums.elastic[lane] += 0.5 * p.stiffness * delta * delta;
+        sums.dissipated[lane] += p.damping_normal_over_dt * meff * vn * vn;
         if SHEAR {
             // t = (-n_z, n_x)
             let vt = -dvx * nz + dvz * nx;
             let ft = -p.damping_shear_over_dt * meff * vt;
             fxi -= ft * nz;
             fzi += ft * nx;
-            t.dissipated += p.damping_shear_over_dt * meff * vt * vt;
+            sums.dissipated[lane] += p.damping_shear_over_dt * meff * vt * vt;
         }
         fx[i] += fxi;
         fz[i] += fzi;
@@ -263,6 +299,9 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
             t.max_overlap = ratio;
             t.worst = i as u32;
         }
+    }
+    if scalar_pairs > 0 {
+        sums.add_to(&mut t);
     }
 
     if OBSTACLE {

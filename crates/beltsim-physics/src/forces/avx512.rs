@@ -15,7 +15,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{belt_contact, BeltDiscs, BeltState, ForceParams, Kinematics, Tally};
+use super::{belt_contact, BeltDiscs, BeltState, ForceParams, Kinematics, LaneSums, Tally};
 
 /// Lanes of one vector of doubles.
 const LANES: usize = 8;
@@ -277,11 +277,13 @@ pub(super) fn pairs<const SHEAR: bool>(
     let one = _mm512_set1_pd(1.0);
     let minus_one = _mm512_set1_pd(-1.0);
     let touching = &contacts[..touching];
+    // The energies in the lanes of `LaneSums`: chunk c's lane l holds contact 8 c + l.
+    let (mut elastic_sum, mut dissipated_sum) = (zero, zero);
     let mut c = 0;
     while c < touching.len() {
         let count = (touching.len() - c).min(LANES);
         let mask = lanes(count);
-        let mut out = [[0.0f64; LANES]; 6];
+        let mut out = [[0.0f64; LANES]; 3];
         let mut ii = [0u32; LANES];
         let mut jj = [0u32; LANES];
         // SAFETY: lanes `0..count` read `touching[c..c + count]`: pair indices below `pairs`,
@@ -325,23 +327,21 @@ pub(super) fn pairs<const SHEAR: bool>(
                 dissipated_s = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(damping_s, meff), vt), vt);
             }
             let ratio = _mm512_mul_pd(delta, _mm512_max_pd(idi, idj));
-            for (slot, v) in
-                out.iter_mut()
-                    .zip([fxi, fzi, elastic, dissipated_n, dissipated_s, ratio])
-            {
+            elastic_sum = _mm512_mask_add_pd(elastic_sum, mask, elastic_sum, elastic);
+            dissipated_sum = _mm512_mask_add_pd(dissipated_sum, mask, dissipated_sum, dissipated_n);
+            if SHEAR {
+                dissipated_sum =
+                    _mm512_mask_add_pd(dissipated_sum, mask, dissipated_sum, dissipated_s);
+            }
+            for (slot, v) in out.iter_mut().zip([fxi, fzi, ratio]) {
                 _mm512_storeu_pd(slot.as_mut_ptr(), v);
             }
             _mm256_storeu_si256(ii.as_mut_ptr().cast(), i);
             _mm256_storeu_si256(jj.as_mut_ptr().cast(), j);
         }
-        let [fxs, fzs, elastic, dissipated_n, dissipated_s, ratio] = &out;
+        let [fxs, fzs, ratio] = &out;
         for l in 0..count {
             let (i, j) = (ii[l] as usize, jj[l] as usize);
-            t.elastic += elastic[l];
-            t.dissipated += dissipated_n[l];
-            if SHEAR {
-                t.dissipated += dissipated_s[l];
-            }
             fx[i] += fxs[l];
             fz[i] += fzs[l];
             fx[j] -= fxs[l];
@@ -352,5 +352,14 @@ pub(super) fn pairs<const SHEAR: bool>(
             }
         }
         c += LANES;
+    }
+    if pairs > 0 {
+        let mut sums = LaneSums::default();
+        // SAFETY: each store writes one whole local array of 8.
+        unsafe {
+            _mm512_storeu_pd(sums.elastic.as_mut_ptr(), elastic_sum);
+            _mm512_storeu_pd(sums.dissipated.as_mut_ptr(), dissipated_sum);
+        }
+        sums.add_to(t);
     }
 }
