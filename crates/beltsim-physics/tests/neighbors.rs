@@ -164,40 +164,29 @@ fn forces_from_the_list_equal_brute_force() {
         vx_dt: 1e-7,
         vz_dt: -1e-7,
     };
+    let from_list = |wide: Option<&mut [u32]>, fx: &mut [f64], fz: &mut [f64]| {
+        forces::evaluate::<true, false>(
+            &p,
+            belt,
+            None,
+            view,
+            kin,
+            &list.pair_i,
+            &list.pair_j,
+            &list.pair_sum,
+            &list.pair_meff,
+            &[],
+            wide,
+            fx,
+            fz,
+        )
+    };
     let (mut fx, mut fz) = (vec![0.0; n], vec![0.0; n]);
-    let t_list = forces::evaluate::<true, false>(
-        &p,
-        belt,
-        None,
-        view,
-        kin,
-        &list.pair_i,
-        &list.pair_j,
-        &list.pair_sum,
-        &list.pair_meff,
-        &[],
-        None,
-        &mut fx,
-        &mut fz,
-    );
+    let t_list = from_list(None, &mut fx, &mut fz);
     // The pair loop in AVX-512 vectors (where the CPU has them) gives the scalar loop's bits.
     let mut scratch = vec![0u32; list.pair_i.len() + 8];
     let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
-    let t_wide = forces::evaluate::<true, false>(
-        &p,
-        belt,
-        None,
-        view,
-        kin,
-        &list.pair_i,
-        &list.pair_j,
-        &list.pair_sum,
-        &list.pair_meff,
-        &[],
-        Some(&mut scratch),
-        &mut wx,
-        &mut wz,
-    );
+    let t_wide = from_list(Some(&mut scratch), &mut wx, &mut wz);
     assert_eq!(t_wide, t_list);
     let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
     assert!(bits(&wx) == bits(&fx) && bits(&wz) == bits(&fz));
