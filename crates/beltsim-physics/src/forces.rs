@@ -236,26 +236,31 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
 
     let pairs = pair_i.len();
     let (pair_j, pair_sum, pair_meff) = (&pair_j[..pairs], &pair_sum[..pairs], &pair_meff[..pairs]);
-    let mut scalar_pairs = pairs;
+    // The pairs left to the scalar loop: none where the AVX-512 loop took them.
     #[cfg(target_arch = "x86_64")]
-    if let Some(contacts) = wide {
-        let kin = Kinematics { x, z, vx, vz };
-        #[allow(unsafe_code)]
-        // SAFETY: the CPU runs AVX-512F and POPCNT (`avx512::runs`, above).
-        unsafe {
-            avx512::pairs::<SHEAR>(
-                &mut t,
-                p,
-                kin,
-                inv_diameter,
-                (pair_i, pair_j, pair_sum, pair_meff),
-                contacts,
-                fx,
-                fz,
-            );
+    let scalar_pairs = match wide {
+        Some(contacts) => {
+            let kin = Kinematics { x, z, vx, vz };
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU runs AVX-512F and POPCNT (`avx512::runs`, above).
+            unsafe {
+                avx512::pairs::<SHEAR>(
+                    &mut t,
+                    p,
+                    kin,
+                    inv_diameter,
+                    (pair_i, pair_j, pair_sum, pair_meff),
+                    contacts,
+                    fx,
+                    fz,
+                );
+            }
+            0
         }
-        scalar_pairs = 0;
-    }
+        None => pairs,
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let scalar_pairs = pairs;
     let mut sums = LaneSums::default();
     let mut contact = 0usize;
     for k in 0..scalar_pairs {

@@ -233,7 +233,10 @@ impl VerletList {
         #[cfg(target_arch = "x86_64")]
         let wide = wide && crate::forces::avx512_runs();
         #[cfg(not(target_arch = "x86_64"))]
-        let wide = wide && false;
+        let wide = {
+            let _ = wide;
+            false
+        };
         match (grid, wide) {
             (None, false) => search.all_pairs(&mut found),
             (Some(rows), false) => {
