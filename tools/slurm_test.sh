@@ -8,7 +8,7 @@
 #   2. a failed array task (one task of 3 cancelled before it runs) is reported by the aggregate
 #      job (missing runs by task, exit code 3), and `beltsim run --resume DIR --launcher slurm`
 #      resubmits that task alone and finishes the study, again equal to the local run;
-#   3. array tasks with a time limit (1 minute) shorter than their runs (about 100 s) are
+#   3. array tasks with a time limit (1 minute) shorter than their runs (about 130 s) are
 #      signalled, their workers save checkpoints, and `--resume DIR --launcher slurm` continues
 #      every run from its checkpoint to the results of a local run, to the bit.
 # If Slurm cannot start here, it fails loudly with the daemons' logs: it never passes by skipping.
@@ -224,17 +224,19 @@ compare "$out" || die "the resumed Slurm study's results differ from the local r
 
 # --- a time limit shorter than the runs: signalled, checkpointed, resumed to the same bits ----
 echo "== a task past its time limit saves checkpoints; --resume --launcher slurm continues them"
-# Two runs of the paper's scene of about 100 s each (one per task, one CPU each); the tasks get
-# 1 minute and SIGTERM 30 s before it (Slurm may send it up to a minute early, and at the limit
-# it sends SIGTERM to every process of the job anyway).
+# Two runs of the paper's scene of about 130 s each (one per task, one CPU each), sized with the
+# kernel at about 1e8 particle-steps/s (14000 cycles, 100 s before the kernel got 1.3x faster,
+# once ended inside the limit); the tasks get 1 minute and SIGTERM 30 s before it (Slurm may
+# send it up to a minute early, and at the limit it sends SIGTERM to every process of the job
+# anyway).
 cat >"$work/long.toml" <<EOF
 [study]
 name = "long"
 scene = "$PWD/configs/paper/scenes/default.toml"
 seeds = 2
-set = ["protocol.transient_cycles=2", "protocol.average_cycles=14000", "output.bin_count=15"]
+set = ["protocol.transient_cycles=2", "protocol.average_cycles=24000", "output.bin_count=15"]
 EOF
-echo "-- a local run of the same study (about 100 s)"
+echo "-- a local run of the same study (about 130 s)"
 "$exe" run "$work/long.toml" --out "$work/long-local" --jobs 2 --quiet
 out="$work/long"
 timeout 600 "$exe" run "$work/long.toml" --out "$out" --launcher slurm --tasks 2 --wait --quiet \
