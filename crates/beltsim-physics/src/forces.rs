@@ -13,8 +13,6 @@ use crate::math::min_image;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
-#[cfg(target_arch = "x86_64")]
-pub(crate) use avx512::runs as avx512_runs;
 
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]
@@ -207,22 +205,28 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
     #[cfg(target_arch = "x86_64")]
-    let wide = wide.filter(|c| c.len() >= pair_i.len() + 8 && avx512::runs());
+    let wide = wide.filter(|c| c.len() >= pair_i.len() + 8 && crate::simd::runs());
     #[cfg(not(target_arch = "x86_64"))]
-    let wide: Option<&mut [u32]> = wide.and(None);
+    let _ = wide;
 
     // Belt: virtual disc of diameter <d> under each disc; the normal is always +z, so a centre
     // that dips below the surface is still pushed up. This loop also initialises the forces.
     let belt_discs = (radius, z, vx, vz, inv_diameter, meff_belt);
     #[cfg(target_arch = "x86_64")]
-    if wide.is_some() {
-        #[allow(unsafe_code)]
-        // SAFETY: the CPU runs AVX-512F and POPCNT (`avx512::runs`, above).
-        unsafe {
-            avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
+    let belt_in_vectors = match wide {
+        Some(_) => {
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
+            unsafe {
+                avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
+            }
+            true
         }
-    }
-    if wide.is_none() {
+        None => false,
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let belt_in_vectors = false;
+    if !belt_in_vectors {
         for i in 0..n {
             let delta = radius[i] - (z[i] - belt.z);
             if delta > 0.0 {
@@ -242,7 +246,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
         Some(contacts) => {
             let kin = Kinematics { x, z, vx, vz };
             #[allow(unsafe_code)]
-            // SAFETY: the CPU runs AVX-512F and POPCNT (`avx512::runs`, above).
+            // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
             unsafe {
                 avx512::pairs::<SHEAR>(
                     &mut t,

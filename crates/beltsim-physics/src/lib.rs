@@ -32,6 +32,8 @@ pub mod resources;
 pub mod rng;
 mod setup;
 pub mod sim;
+#[cfg(target_arch = "x86_64")]
+mod simd;
 pub mod stability;
 
 pub use error::{Abort, AbortKind, Phase, SetupError};

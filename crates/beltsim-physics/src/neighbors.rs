@@ -231,7 +231,7 @@ impl VerletList {
             skin,
         };
         #[cfg(target_arch = "x86_64")]
-        let wide = wide && crate::forces::avx512_runs();
+        let wide = wide && crate::simd::runs();
         #[cfg(not(target_arch = "x86_64"))]
         let wide = {
             let _ = wide;

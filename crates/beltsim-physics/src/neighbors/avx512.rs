@@ -3,9 +3,10 @@
 
 #![allow(unsafe_code)]
 
-use std::arch::x86_64::{__m256i, __m512d};
+use std::arch::x86_64::{__m256i, __m512d, __mmask8};
 
 use super::{Found, Search};
+use crate::simd::{lanes, min_image, LANES};
 
 impl Search<'_> {
     /// [`Self::scan`] of each slot of `slots` in AVX-512F vectors, against `others` or, where
@@ -32,12 +33,12 @@ impl Search<'_> {
             None => slots.len() * slots.len().saturating_sub(1) / 2,
         };
         // Each vector's store writes 8 entries, whatever it keeps.
-        let need = found.len + candidates + 8;
+        let need = found.len + candidates + LANES;
         if found.i.len() < need {
             found.grow(need);
         }
         let test = PairTest::new(self);
-        let small = slots.len() <= 8 && others.as_ref().is_none_or(|o| o.len() <= 8);
+        let small = slots.len() <= LANES && others.as_ref().is_none_or(|o| o.len() <= LANES);
         if small {
             let bs = others.clone().unwrap_or(slots.clone());
             // The lanes' slots in `slots` (p) and in `bs` (q), slot-major.
@@ -99,7 +100,7 @@ impl Search<'_> {
                         lanes(candidates - l),
                         found,
                     );
-                    l += 8;
+                    l += LANES;
                 }
             }
             return;
@@ -135,7 +136,7 @@ impl Search<'_> {
                     );
                     test.emit(one, other, mask, found);
                 }
-                b += 8;
+                b += LANES;
             }
         }
     }
@@ -155,16 +156,6 @@ impl Search<'_> {
             Some(rows) => self.cells::<true>(start, columns, rows, found),
             None => self.scan_wide(0..self.order.len(), None, found),
         }
-    }
-}
-
-/// The lanes `0..count` (at most 8 of them) as a mask.
-#[inline(always)]
-fn lanes(count: usize) -> u8 {
-    if count >= 8 {
-        0xff
-    } else {
-        (1u8 << count) - 1
     }
 }
 
@@ -246,14 +237,10 @@ impl PairTest {
     #[allow(unsafe_code)]
     #[inline]
     #[target_feature(enable = "avx512f,popcnt")]
-    unsafe fn emit(&self, a: Candidates, b: Candidates, mask: u8, found: &mut Found) {
+    unsafe fn emit(&self, a: Candidates, b: Candidates, mask: __mmask8, found: &mut Found) {
         use std::arch::x86_64::*;
         let ((xa, za, ra, ia), (xb, zb, rb, ib)) = (a, b);
-        let d = _mm512_sub_pd(xb, xa);
-        let above = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(d, self.half);
-        let below = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(d, self.neg_half) & !above;
-        let dx = _mm512_mask_sub_pd(d, above, d, self.width);
-        let dx = _mm512_mask_add_pd(dx, below, dx, self.width);
+        let dx = min_image(_mm512_sub_pd(xb, xa), self.width, self.half, self.neg_half);
         let dz = _mm512_sub_pd(zb, za);
         let c = _mm512_add_pd(_mm512_add_pd(ra, rb), self.skin);
         let r2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dz, dz));
