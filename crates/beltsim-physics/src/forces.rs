@@ -14,6 +14,10 @@ use crate::math::min_image;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 
+/// Entries past one per pair that the scratch of the AVX-512 pair loop needs ([`evaluate`]'s
+/// `wide`): each of its vectors stores 8 indices, whatever it keeps.
+pub const WIDE_EXTRA: usize = 8;
+
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]
 pub struct ForceParams {
@@ -177,7 +181,7 @@ pub(crate) fn belt_contact<const SHEAR: bool>(
 /// `SHEAR = false` leaves out every tangential term (a scene with `gamma_s = 0`),
 /// `OBSTACLE = false` the obstacle loop; the variants are chosen once at setup.
 ///
-/// `wide`, scratch of at least `pair_i.len() + 8` entries, selects the pair loop in explicit
+/// `wide`, scratch of at least `pair_i.len() + WIDE_EXTRA` entries, selects the pair loop in explicit
 /// AVX-512F vectors (the same bits as the scalar loop); it is taken only on x86-64, and only
 /// where the CPU runs AVX-512F (otherwise the scalar loop runs).
 #[allow(clippy::too_many_arguments)]
@@ -205,7 +209,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
     #[cfg(target_arch = "x86_64")]
-    let wide = wide.filter(|c| c.len() >= pair_i.len() + 8 && crate::simd::runs());
+    let wide = wide.filter(|c| c.len() >= pair_i.len() + WIDE_EXTRA && crate::simd::runs());
     #[cfg(not(target_arch = "x86_64"))]
     let _ = wide;
 

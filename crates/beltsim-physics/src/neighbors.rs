@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::forces::WIDE_EXTRA;
 use crate::math::min_image;
 
 #[cfg(target_arch = "x86_64")]
@@ -54,7 +55,7 @@ pub struct VerletList {
     #[serde(skip)]
     sorted: SortedDiscs,
     /// Scratch of the force loop's AVX-512 pass ([`crate::forces::evaluate`]'s `wide`): one
-    /// entry per pair and 8 more.
+    /// entry per pair and [`WIDE_EXTRA`] more.
     #[serde(skip)]
     pub(crate) touching: Vec<u32>,
     /// Number of builds so far.
@@ -139,7 +140,7 @@ impl VerletList {
         ] {
             v.reserve(r.capacity().saturating_sub(v.len()));
         }
-        self.touching.resize(pairs + 8, 0);
+        self.touching.resize(pairs + WIDE_EXTRA, 0);
         Some(self)
     }
 
@@ -166,6 +167,7 @@ impl VerletList {
         self.x_ref.extend_from_slice(x);
         self.z_ref.clear();
         self.z_ref.extend_from_slice(z);
+        let last_pairs = self.pair_i.len();
         self.pair_i.clear();
         self.pair_j.clear();
         self.pair_sum.clear();
@@ -218,7 +220,7 @@ impl VerletList {
         };
         // Room for the last build's pairs and a quarter more (within the capacity reserved at
         // setup, so no allocation); the searches make more where a build finds more.
-        let room = (self.touching.len() + self.touching.len() / 4 + 64).min(found.i.capacity());
+        let room = (last_pairs + last_pairs / 4 + 64).min(found.i.capacity());
         found.i.resize(room, 0);
         found.j.resize(room, 0);
         let search = Search {
@@ -255,7 +257,7 @@ impl VerletList {
         self.pair_sum = found.sum;
         self.pair_meff = found.meff;
         self.sorted = sorted;
-        self.touching.resize(self.pair_i.len() + 8, 0);
+        self.touching.resize(self.pair_i.len() + WIDE_EXTRA, 0);
     }
 
     /// Bin the discs into `columns` columns of the periodic `width` (m) and rows of height

@@ -184,7 +184,7 @@ fn forces_from_the_list_equal_brute_force() {
     let (mut fx, mut fz) = (vec![0.0; n], vec![0.0; n]);
     let t_list = from_list(None, &mut fx, &mut fz);
     // The pair loop in AVX-512 vectors (where the CPU has them) gives the scalar loop's bits.
-    let mut scratch = vec![0u32; list.pair_i.len() + 8];
+    let mut scratch = vec![0u32; list.pair_i.len() + forces::WIDE_EXTRA];
     let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
     let t_wide = from_list(Some(&mut scratch), &mut wx, &mut wz);
     assert_eq!(t_wide, t_list);

@@ -15,8 +15,14 @@
 
 use std::arch::x86_64::*;
 
+use super::WIDE_EXTRA;
 use super::{belt_contact, BeltDiscs, BeltState, ForceParams, Kinematics, LaneSums, Tally};
 use crate::simd::{lanes, min_image, LANES};
+
+const _: () = assert!(
+    WIDE_EXTRA >= LANES,
+    "the scratch must hold a whole vector's store"
+);
 
 /// `v[idx]` in the lanes of `mask`, 0 in the others.
 ///
@@ -153,7 +159,7 @@ pub(super) fn belt<const SHEAR: bool>(
 
 /// The pair loop: adds every touching pair's forces to `fx`, `fz` and its terms to `t`, as the
 /// scalar loop of [`super::evaluate`] does, to the bit. `contacts` is scratch of at least
-/// `pair_i.len() + 8` entries.
+/// `pair_i.len() + WIDE_EXTRA` entries.
 ///
 /// Panics, as the scalar loop's indexing does, where a listed disc is out of range, and where
 /// the slices' lengths do not fit (`contacts` shorter than the list, a per-disc slice shorter
@@ -177,7 +183,7 @@ pub(super) fn pairs<const SHEAR: bool>(
         pair_j.len() == pairs
             && pair_sum.len() == pairs
             && pair_meff.len() == pairs
-            && contacts.len() >= pairs + LANES
+            && contacts.len() >= pairs + WIDE_EXTRA
             && pairs <= i32::MAX as usize,
         "the pair arrays and their scratch do not fit"
     );
@@ -213,7 +219,8 @@ pub(super) fn pairs<const SHEAR: bool>(
         let mask = lanes(count);
         // SAFETY: lanes `0..count` read `k..k + count`, in bounds of the pair arrays; their
         // disc indices are checked against n before they are used. `contacts` has room for
-        // `pairs + 8` entries and `touching <= k`, so the 8 entries stored fit.
+        // `pairs + WIDE_EXTRA` entries (at least 8) and `touching <= k`, so the 8 entries
+        // stored fit.
         unsafe {
             let i = load_u32(pair_i, k, count);
             let j = load_u32(pair_j, k, count);
