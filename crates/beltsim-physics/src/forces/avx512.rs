@@ -1,11 +1,13 @@
-//! The pair loop of [`super::evaluate`] in explicit AVX-512F vectors, eight pairs to a vector.
+//! The pair loop and the belt loop of [`super::evaluate`] in explicit AVX-512F vectors.
 //!
-//! Two passes over the list. The first tests eight listed pairs at a time for contact and
-//! compresses the indices of the touching ones into a scratch list, without a branch: about
-//! one listed pair in six touches, and the scalar loop's branch on it is close to random. The
-//! second evaluates the touching pairs eight at a time: every term of the contact law per lane,
-//! then the sums (the forces on both discs, the energies, the largest overlap) added in list
-//! order, one pair after the other, as the scalar loop adds them.
+//! The pair loop makes two passes over the list. The first tests eight listed pairs at a time
+//! for contact and compresses the indices of the touching ones into a scratch list, without a
+//! branch: about one listed pair in six touches, and the scalar loop's branch on it is close to
+//! random. The second evaluates the touching pairs eight at a time: every term of the contact
+//! law per lane; then the forces on both discs and the largest overlap are added in list order,
+//! one pair after the other, as the scalar loop adds them, and the energies go to the lanes of
+//! [`LaneSums`], as the scalar loop's do. The belt loop tests eight discs at a time and
+//! evaluates the few on the belt with the scalar code.
 //!
 //! Every lane does the scalar loop's operations in its order: separate multiplies and adds (no
 //! fused multiply-add), IEEE square root and division, the same comparisons. So this loop gives

@@ -11,10 +11,10 @@
 //!
 //! At the AVX-512 width three loops are written out in explicit vectors, because the compiler
 //! cannot vectorise them: the force loop's pairs and belt contacts (`forces/avx512.rs`: the
-//! touching pairs are compressed into a list, then evaluated eight at a time and summed in list
-//! order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs of two cells
-//! tested together). They too do the scalar loops' operations in their order, and the same test
-//! covers them.
+//! touching pairs are compressed into a list, then evaluated eight at a time, their forces
+//! added in list order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs
+//! of two cells tested together). They too do the scalar loops' operations in their order, and
+//! the same test covers them.
 
 use super::Simulation;
 use crate::error::{Abort, AbortKind};
