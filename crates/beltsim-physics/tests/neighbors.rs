@@ -29,6 +29,11 @@ fn random_config(seed: u64, n: usize, width_d: f64, height_d: f64) -> Config {
     c
 }
 
+/// The bits of each value, to compare results exactly.
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|f| f.to_bits()).collect()
+}
+
 /// Masses `(d/<d>)^2` (in `<m>`).
 fn masses(c: &Config) -> Vec<f64> {
     c.radius.iter().map(|r| (2.0 * r / D).powi(2)).collect()
@@ -90,7 +95,6 @@ fn list_contains_exactly_the_pairs_within_the_cutoff() {
         // same pairs in the same order.
         let mut wide = VerletList::with_capacity(n);
         wide.build_with(&c.x, &c.z, &c.radius, &mass, &g, true);
-        let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(wide.pair_i, list.pair_i, "seed {seed}");
         assert_eq!(wide.pair_j, list.pair_j, "seed {seed}");
         assert_eq!(bits(&wide.pair_sum), bits(&list.pair_sum), "seed {seed}");
@@ -188,7 +192,6 @@ fn forces_from_the_list_equal_brute_force() {
     let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
     let t_wide = from_list(Some(&mut scratch), &mut wx, &mut wz);
     assert_eq!(t_wide, t_list);
-    let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
     assert!(bits(&wx) == bits(&fx) && bits(&wz) == bits(&fz));
     // Brute force: every pair.
     let all = brute_pairs(&c, 0.0);
