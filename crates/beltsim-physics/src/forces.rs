@@ -6,16 +6,20 @@
 //! in units of `<m> m^2/s^2`.
 //!
 //! [`evaluate`] has a scalar pair loop and belt loop, compiled at every vector width of the step
-//! loop, and explicit AVX-512 versions of both (`avx512`), taken where the step loop runs at that
-//! width; they give the same bits.
+//! loop, and explicit AVX2 and AVX-512 versions of both (`avx2`, `avx512`), taken where the step
+//! loop runs at that width; they give the same bits.
 
 use crate::math::min_image;
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
 
-/// Entries past one per pair that the scratch of the AVX-512 pair loop needs ([`evaluate`]'s
-/// `wide`): each of its vectors stores 8 indices, whatever it keeps.
+use crate::vectors::Vectors;
+
+/// Entries past one per pair that the scratch of the explicit pair loops needs ([`evaluate`]'s
+/// `wide`): each of their vectors stores 4 or 8 indices, whatever it keeps.
 pub const WIDE_EXTRA: usize = 8;
 
 /// Constants of the force evaluation, fixed at setup.
@@ -176,14 +180,72 @@ pub(crate) fn belt_contact<const SHEAR: bool>(
     (fxc, fzc)
 }
 
+/// The listed pair `k`: if its discs touch, adds its forces to `fx`, `fz`, its energies to
+/// lane `lane` of `sums` and its overlap to `t`, and returns true.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn pair_contact<const SHEAR: bool>(
+    t: &mut Tally,
+    sums: &mut LaneSums,
+    lane: usize,
+    p: &ForceParams,
+    Kinematics { x, z, vx, vz }: Kinematics<'_>,
+    inv_diameter: &[f64],
+    (pair_i, pair_j, pair_sum, pair_meff): (&[u32], &[u32], &[f64], &[f64]),
+    k: usize,
+    fx: &mut [f64],
+    fz: &mut [f64],
+) -> bool {
+    let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
+    let dx = min_image(x[j] - x[i], p.width, p.half_width);
+    let dz = z[j] - z[i];
+    let r2 = dx * dx + dz * dz;
+    let sum = pair_sum[k];
+    if r2 >= sum * sum {
+        return false;
+    }
+    let r = r2.sqrt();
+    let inv_r = 1.0 / r;
+    let (nx, nz) = (dx * inv_r, dz * inv_r);
+    let delta = sum - r;
+    let meff = pair_meff[k];
+    let (dvx, dvz) = (vx[i] - vx[j], vz[i] - vz[j]);
+    let vn = dvx * nx + dvz * nz;
+    // Force on i along n (n points from i to j): spring pushes i away, dashpot opposes vn.
+    let fn_ = -p.stiffness * delta - p.damping_normal_over_dt * meff * vn;
+    let mut fxi = fn_ * nx;
+    let mut fzi = fn_ * nz;
+    sums.elastic[lane] += 0.5 * p.stiffness * delta * delta;
+    sums.dissipated[lane] += p.damping_normal_over_dt * meff * vn * vn;
+    if SHEAR {
+        // t = (-n_z, n_x)
+        let vt = -dvx * nz + dvz * nx;
+        let ft = -p.damping_shear_over_dt * meff * vt;
+        fxi -= ft * nz;
+        fzi += ft * nx;
+        sums.dissipated[lane] += p.damping_shear_over_dt * meff * vt * vt;
+    }
+    fx[i] += fxi;
+    fz[i] += fzi;
+    fx[j] -= fxi;
+    fz[j] -= fzi;
+    let ratio = delta * inv_diameter[i].max(inv_diameter[j]);
+    if ratio > t.max_overlap {
+        t.max_overlap = ratio;
+        t.worst = i as u32;
+    }
+    true
+}
+
 /// Evaluate all forces into `fx`, `fz` (overwritten).
 ///
 /// `SHEAR = false` leaves out every tangential term (a scene with `gamma_s = 0`),
 /// `OBSTACLE = false` the obstacle loop; the variants are chosen once at setup.
 ///
-/// `wide`, scratch of at least `pair_i.len() + WIDE_EXTRA` entries, selects the pair loop in explicit
-/// AVX-512F vectors (the same bits as the scalar loop); it is taken only on x86-64, and only
-/// where the CPU runs AVX-512F (otherwise the scalar loop runs).
+/// `wide`, a width and scratch of at least `pair_i.len() + WIDE_EXTRA` entries, selects the
+/// pair and belt loops in explicit vectors of that width (AVX2 or AVX-512F; the same bits as the
+/// scalar loops); they are taken only on x86-64, and only where the CPU runs that width
+/// (otherwise, and for [`Vectors::Baseline`], the scalar loops run).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
@@ -197,7 +259,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     pair_sum: &[f64],
     pair_meff: &[f64],
     near_obstacle: &[u32],
-    wide: Option<&mut [u32]>,
+    wide: Option<(Vectors, &mut [u32])>,
     fx: &mut [f64],
     fz: &mut [f64],
 ) -> Tally {
@@ -208,8 +270,16 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let meff_belt = &discs.meff_belt[..n];
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
+    // The explicit loops' width and scratch, where they run.
     #[cfg(target_arch = "x86_64")]
-    let wide = wide.filter(|c| c.len() >= pair_i.len() + WIDE_EXTRA && crate::simd::runs());
+    let wide = wide.filter(|(v, c)| {
+        c.len() >= pair_i.len() + WIDE_EXTRA
+            && match v {
+                Vectors::Avx512 => crate::simd::runs(),
+                Vectors::Avx2 => crate::simd::runs_avx2(),
+                Vectors::Baseline => false,
+            }
+    });
     #[cfg(not(target_arch = "x86_64"))]
     let _ = wide;
 
@@ -217,16 +287,19 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     // that dips below the surface is still pushed up. This loop also initialises the forces.
     let belt_discs = (radius, z, vx, vz, inv_diameter, meff_belt);
     #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
     let belt_in_vectors = match wide {
-        Some(_) => {
-            #[allow(unsafe_code)]
-            // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
-            unsafe {
-                avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
-            }
+        // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
+        Some((Vectors::Avx512, _)) => unsafe {
+            avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
-        }
-        None => false,
+        },
+        // SAFETY: the CPU runs AVX2 (`simd::runs_avx2`, above).
+        Some((Vectors::Avx2, _)) => unsafe {
+            avx2::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
+            true
+        },
+        _ => false,
     };
     #[cfg(not(target_arch = "x86_64"))]
     let belt_in_vectors = false;
@@ -244,73 +317,42 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
 
     let pairs = pair_i.len();
     let (pair_j, pair_sum, pair_meff) = (&pair_j[..pairs], &pair_sum[..pairs], &pair_meff[..pairs]);
-    // The pairs left to the scalar loop: none where the AVX-512 loop took them.
+    let kin = Kinematics { x, z, vx, vz };
+    let pair_arrays = (pair_i, pair_j, pair_sum, pair_meff);
+    // The pairs left to the scalar loop: none where an explicit loop took them.
     #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
     let scalar_pairs = match wide {
-        Some(contacts) => {
-            let kin = Kinematics { x, z, vx, vz };
-            #[allow(unsafe_code)]
-            // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
-            unsafe {
-                avx512::pairs::<SHEAR>(
-                    &mut t,
-                    p,
-                    kin,
-                    inv_diameter,
-                    (pair_i, pair_j, pair_sum, pair_meff),
-                    contacts,
-                    fx,
-                    fz,
-                );
-            }
+        // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
+        Some((Vectors::Avx512, contacts)) => unsafe {
+            avx512::pairs::<SHEAR>(&mut t, p, kin, inv_diameter, pair_arrays, contacts, fx, fz);
             0
-        }
-        None => pairs,
+        },
+        // SAFETY: the CPU runs AVX2 (`simd::runs_avx2`, above).
+        Some((Vectors::Avx2, contacts)) => unsafe {
+            avx2::pairs::<SHEAR>(&mut t, p, kin, inv_diameter, pair_arrays, contacts, fx, fz);
+            0
+        },
+        _ => pairs,
     };
     #[cfg(not(target_arch = "x86_64"))]
     let scalar_pairs = pairs;
     let mut sums = LaneSums::default();
     let mut contact = 0usize;
     for k in 0..scalar_pairs {
-        let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
-        let dx = min_image(x[j] - x[i], p.width, p.half_width);
-        let dz = z[j] - z[i];
-        let r2 = dx * dx + dz * dz;
-        let sum = pair_sum[k];
-        if r2 >= sum * sum {
-            continue;
-        }
-        let r = r2.sqrt();
-        let inv_r = 1.0 / r;
-        let (nx, nz) = (dx * inv_r, dz * inv_r);
-        let delta = sum - r;
-        let meff = pair_meff[k];
-        let (dvx, dvz) = (vx[i] - vx[j], vz[i] - vz[j]);
-        let vn = dvx * nx + dvz * nz;
-        // Force on i along n (n points from i to j): spring pushes i away, dashpot opposes vn.
-        let fn_ = -p.stiffness * delta - p.damping_normal_over_dt * meff * vn;
-        let mut fxi = fn_ * nx;
-        let mut fzi = fn_ * nz;
-        let lane = contact % 8;
-        contact += 1;
-        sums.elastic[lane] += 0.5 * p.stiffness * delta * delta;
-        sums.dissipated[lane] += p.damping_normal_over_dt * meff * vn * vn;
-        if SHEAR {
-            // t = (-n_z, n_x)
-            let vt = -dvx * nz + dvz * nx;
-            let ft = -p.damping_shear_over_dt * meff * vt;
-            fxi -= ft * nz;
-            fzi += ft * nx;
-            sums.dissipated[lane] += p.damping_shear_over_dt * meff * vt * vt;
-        }
-        fx[i] += fxi;
-        fz[i] += fzi;
-        fx[j] -= fxi;
-        fz[j] -= fzi;
-        let ratio = delta * inv_diameter[i].max(inv_diameter[j]);
-        if ratio > t.max_overlap {
-            t.max_overlap = ratio;
-            t.worst = i as u32;
+        if pair_contact::<SHEAR>(
+            &mut t,
+            &mut sums,
+            contact % 8,
+            p,
+            kin,
+            inv_diameter,
+            pair_arrays,
+            k,
+            fx,
+            fz,
+        ) {
+            contact += 1;
         }
     }
     if scalar_pairs > 0 {

@@ -13,10 +13,10 @@
 // `!(x <= limit)` is how the guards say "past the limit or NaN": keep it.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 // The only unsafe code: the FTZ/DAZ switch of `fpu`, the call of the step loop's AVX2 and
-// AVX-512 builds in `sim/step.rs` once the CPU's features are checked, and the explicit AVX-512
-// loops (the force loop's in `forces/avx512.rs`, the list search's in `neighbors/avx512.rs`:
-// vector loads, gathers and stores, each behind a bounds check); allowed there alone (`forbid`
-// could not be lifted for them).
+// AVX-512 builds in `sim/step.rs` once the CPU's features are checked, and the explicit vector
+// loops (the force loop's in `forces/avx2.rs` and `forces/avx512.rs`, the list search's in
+// `neighbors/avx512.rs`: vector loads, gathers and stores, each behind a bounds check); allowed
+// there alone (`forbid` could not be lifted for them).
 #![deny(unsafe_code)]
 
 pub mod error;
@@ -35,6 +35,7 @@ pub mod sim;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 pub mod stability;
+mod vectors;
 
 pub use error::{Abort, AbortKind, Phase, SetupError};
 pub use model::{

@@ -54,7 +54,7 @@ pub struct VerletList {
     /// contiguously instead of through `order`.
     #[serde(skip)]
     sorted: SortedDiscs,
-    /// Scratch of the force loop's AVX-512 pass ([`crate::forces::evaluate`]'s `wide`): one
+    /// Scratch of the force loop's explicit pair loops ([`crate::forces::evaluate`]'s `wide`): one
     /// entry per pair and [`WIDE_EXTRA`] more.
     #[serde(skip)]
     pub(crate) touching: Vec<u32>,

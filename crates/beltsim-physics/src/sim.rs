@@ -434,7 +434,7 @@ impl Simulation {
     #[inline(always)]
     fn forces<const SHEAR: bool, const OBSTACLE: bool>(&mut self) -> Tally {
         let belt = self.belt_at((self.step + 1) as f64 * self.dt);
-        let wide = (self.vectors == Vectors::Avx512).then_some(&mut self.list.touching[..]);
+        let wide = Some((self.vectors, &mut self.list.touching[..]));
         forces::evaluate::<SHEAR, OBSTACLE>(
             &self.force_params,
             belt,

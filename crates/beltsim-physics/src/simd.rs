@@ -1,5 +1,5 @@
-//! What the explicit AVX-512 loops share (`forces/avx512.rs`, `neighbors/avx512.rs`): whether
-//! the CPU runs them, lane masks, and the minimum image lane by lane.
+//! What the explicit vector loops share (`forces/avx512.rs`, `neighbors/avx512.rs`,
+//! `forces/avx2.rs`): whether the CPU runs them, lane masks, and the minimum image lane by lane.
 
 use std::arch::x86_64::*;
 
@@ -10,6 +10,12 @@ pub(crate) const LANES: usize = 8;
 #[inline]
 pub(crate) fn runs() -> bool {
     std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("popcnt")
+}
+
+/// Whether the CPU runs the explicit AVX2 loops.
+#[inline]
+pub(crate) fn runs_avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
 }
 
 /// The lanes `0..count` (all 8 where `count >= 8`) as a mask.

@@ -5,6 +5,7 @@ use beltsim_physics::forces::{self, BeltState, DiscView, ForceParams, Kinematics
 use beltsim_physics::math::min_image;
 use beltsim_physics::neighbors::{ListGeometry, VerletList};
 use beltsim_physics::rng::Rng;
+use beltsim_physics::Vectors;
 
 const D: f64 = 1e-3;
 
@@ -122,7 +123,7 @@ fn list_contains_exactly_the_pairs_within_the_cutoff() {
 
 #[test]
 fn forces_from_the_list_equal_brute_force() {
-    let n = 600;
+    let n = 603;
     let c = random_config(7, n, 30.0, 15.0);
     let mut r = Rng::new(8);
     let vx: Vec<f64> = (0..n).map(|_| r.range(-1e-6, 1e-6)).collect();
@@ -168,31 +169,44 @@ fn forces_from_the_list_equal_brute_force() {
         vx_dt: 1e-7,
         vz_dt: -1e-7,
     };
-    let from_list = |wide: Option<&mut [u32]>, fx: &mut [f64], fz: &mut [f64]| {
-        forces::evaluate::<true, false>(
-            &p,
-            belt,
-            None,
-            view,
-            kin,
-            &list.pair_i,
-            &list.pair_j,
-            &list.pair_sum,
-            &list.pair_meff,
-            &[],
-            wide,
-            fx,
-            fz,
-        )
-    };
+    let from_list =
+        |pairs: usize, wide: Option<(Vectors, &mut [u32])>, fx: &mut [f64], fz: &mut [f64]| {
+            forces::evaluate::<true, false>(
+                &p,
+                belt,
+                None,
+                view,
+                kin,
+                &list.pair_i[..pairs],
+                &list.pair_j[..pairs],
+                &list.pair_sum[..pairs],
+                &list.pair_meff[..pairs],
+                &[],
+                wide,
+                fx,
+                fz,
+            )
+        };
+    let listed = list.pair_i.len();
     let (mut fx, mut fz) = (vec![0.0; n], vec![0.0; n]);
-    let t_list = from_list(None, &mut fx, &mut fz);
-    // The pair loop in AVX-512 vectors (where the CPU has them) gives the scalar loop's bits.
-    let mut scratch = vec![0u32; list.pair_i.len() + forces::WIDE_EXTRA];
-    let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
-    let t_wide = from_list(Some(&mut scratch), &mut wx, &mut wz);
-    assert_eq!(t_wide, t_list);
-    assert!(bits(&wx) == bits(&fx) && bits(&wz) == bits(&fz));
+    let t_list = from_list(listed, None, &mut fx, &mut fz);
+    // The pair and belt loops in explicit vectors, at each width the CPU has, give the scalar
+    // loops' bits; the first pairs of the list alone too, so that every remainder of a whole
+    // vector is left over, of the listed and of the touching pairs.
+    for pairs in (listed - 8..=listed).rev() {
+        let (mut sx, mut sz) = (vec![0.0; n], vec![0.0; n]);
+        let t_scalar = from_list(pairs, None, &mut sx, &mut sz);
+        for v in Vectors::available() {
+            let mut scratch = vec![0u32; pairs + forces::WIDE_EXTRA];
+            let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
+            let t_wide = from_list(pairs, Some((v, &mut scratch)), &mut wx, &mut wz);
+            assert_eq!(t_wide, t_scalar, "{v:?}, {pairs} pairs");
+            assert!(
+                bits(&wx) == bits(&sx) && bits(&wz) == bits(&sz),
+                "{v:?}, {pairs} pairs"
+            );
+        }
+    }
     // Brute force: every pair.
     let all = brute_pairs(&c, 0.0);
     let (bi, bj): (Vec<u32>, Vec<u32>) = all.into_iter().unzip();

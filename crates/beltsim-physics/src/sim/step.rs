@@ -14,7 +14,8 @@
 //! touching pairs are compressed into a list, then evaluated eight at a time, their forces
 //! added in list order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs
 //! of two cells tested together). They too do the scalar loops' operations in their order, and
-//! the same test covers them.
+//! the same test covers them. At the AVX2 width the force loop's pairs and belt contacts are
+//! written out too, at four lanes (`forces/avx2.rs`); its list search is the scalar one.
 
 use super::Simulation;
 use crate::error::{Abort, AbortKind};
@@ -22,42 +23,7 @@ use crate::fpu::FlushDenormals;
 use crate::integrator::{correct_both, correct_predict_both, predict_both, SchemeKind, Vv, G5, G6};
 use crate::model::Scheme;
 
-/// Vector width the step loop is built for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Vectors {
-    /// The x86-64 baseline (SSE2: 2 doubles), or the only build on other architectures.
-    Baseline,
-    /// AVX2: 4 doubles.
-    Avx2,
-    /// AVX-512F: 8 doubles.
-    Avx512,
-}
-
-impl Vectors {
-    /// The widest this CPU runs.
-    pub fn detect() -> Vectors {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx512f") {
-                return Vectors::Avx512;
-            }
-            if std::is_x86_feature_detected!("avx2") {
-                return Vectors::Avx2;
-            }
-        }
-        Vectors::Baseline
-    }
-
-    /// Every width this CPU runs, narrowest first.
-    pub fn available() -> Vec<Vectors> {
-        let widest = Vectors::detect();
-        [Vectors::Baseline, Vectors::Avx2, Vectors::Avx512]
-            .into_iter()
-            .filter(|&v| v <= widest)
-            .collect()
-    }
-}
+pub use crate::vectors::Vectors;
 
 impl Simulation {
     /// The vector width the step loop runs with (the widest the CPU has, unless forced).

@@ -1,0 +1,414 @@
+//! The pair loop and the belt loop of [`super::evaluate`] in explicit AVX2 vectors: the
+//! AVX-512 loops' scheme (`avx512.rs`) at four lanes, for CPUs without AVX-512.
+//!
+//! The pair loop makes two passes over the list. The first tests four listed pairs at a time
+//! for contact and packs the indices of the touching ones into a scratch list with a table of
+//! the sixteen lane patterns, without a branch. The second evaluates the touching pairs four at
+//! a time, every term of the contact law per lane; the forces on both discs and the largest
+//! overlap are then added in list order, one pair after the other, as the scalar loop adds
+//! them, and the energies go to the lanes of [`LaneSums`] (vector c of the touching pairs to
+//! lanes 4 (c mod 2) ..), as the scalar loop's do. The last pairs that do not fill a vector
+//! (fewer than four) are left to the scalar code, in order, in both passes. The belt loop tests
+//! four discs at a time and evaluates the few on the belt with the scalar code.
+//!
+//! Every lane does the scalar loop's operations in its order: separate multiplies and adds (no
+//! fused multiply-add), IEEE square root and division, the same comparisons. So this loop gives
+//! the scalar loop's bits, which the test of every vector width checks.
+
+#![allow(unsafe_code)]
+
+use std::arch::x86_64::*;
+
+use super::WIDE_EXTRA;
+use super::{belt_contact, BeltDiscs, BeltState, ForceParams, Kinematics, LaneSums, Tally};
+
+/// Lanes of one AVX2 vector of doubles.
+const LANES: usize = 4;
+
+const _: () = assert!(
+    WIDE_EXTRA >= LANES,
+    "the scratch must hold a whole vector's store"
+);
+
+/// For each pattern of touching lanes (bit l for lane l), the touching lanes in order, packed
+/// to the front (the entries past them are never kept).
+const PACK: [[u32; 4]; 16] = {
+    let mut t = [[0u32; 4]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let mut at = 0;
+        let mut l = 0;
+        while l < 4 {
+            if m & (1 << l) != 0 {
+                t[m][at] = l as u32;
+                at += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// The disc (or pair) indices of four lanes.
+type Lanes4 = [usize; LANES];
+
+/// `v[at[l]]` in lane l: four scalar loads, which are faster than a gather on the machines
+/// measured.
+///
+/// # Safety
+/// Every index is in bounds of `v`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn pick(v: &[f64], at: Lanes4) -> __m256d {
+    // SAFETY: the caller's bounds.
+    unsafe {
+        _mm256_setr_pd(
+            *v.get_unchecked(at[0]),
+            *v.get_unchecked(at[1]),
+            *v.get_unchecked(at[2]),
+            *v.get_unchecked(at[3]),
+        )
+    }
+}
+
+/// The four `u32` at `src[at..at + 4]`.
+///
+/// # Safety
+/// `at + 4 <= src.len()`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn load_u32(src: &[u32], at: usize) -> __m128i {
+    // SAFETY: the caller's bounds.
+    unsafe { _mm_loadu_si128(src.as_ptr().add(at).cast()) }
+}
+
+/// The four lanes of `v` as indices.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn lanes_of(v: __m128i) -> Lanes4 {
+    [
+        _mm_cvtsi128_si32(v) as u32 as usize,
+        _mm_extract_epi32::<1>(v) as u32 as usize,
+        _mm_extract_epi32::<2>(v) as u32 as usize,
+        _mm_extract_epi32::<3>(v) as u32 as usize,
+    ]
+}
+
+/// `v[idx]` (`u32`), lane by lane, by four scalar loads.
+///
+/// # Safety
+/// Every index is in bounds of `v`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn pick_u32(v: &[u32], idx: __m128i) -> __m128i {
+    let at = lanes_of(idx);
+    // SAFETY: the caller's bounds.
+    unsafe {
+        _mm_setr_epi32(
+            *v.get_unchecked(at[0]) as i32,
+            *v.get_unchecked(at[1]) as i32,
+            *v.get_unchecked(at[2]) as i32,
+            *v.get_unchecked(at[3]) as i32,
+        )
+    }
+}
+
+/// The minimum image of `d` (m), lane by lane as [`crate::math::min_image`]: `d - width` where
+/// `d > half`, else `d + width` where `d < -half` (`neg_half` = `-half`).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn min_image(d: __m256d, width: __m256d, half: __m256d, neg_half: __m256d) -> __m256d {
+    let above = _mm256_cmp_pd::<_CMP_GT_OQ>(d, half);
+    let below = _mm256_andnot_pd(above, _mm256_cmp_pd::<_CMP_LT_OQ>(d, neg_half));
+    let d = _mm256_blendv_pd(d, _mm256_sub_pd(d, width), above);
+    _mm256_blendv_pd(d, _mm256_add_pd(d, width), below)
+}
+
+/// Separation `(dx, dz)` (m, x by minimum image) of the pairs `(i, j)`, and `dx^2 + dz^2`
+/// (m^2).
+///
+/// # Safety
+/// Every index is in bounds of `x` and `z`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn separation(
+    p: &ForceParams,
+    (x, z): (&[f64], &[f64]),
+    i: Lanes4,
+    j: Lanes4,
+) -> (__m256d, __m256d, __m256d) {
+    // SAFETY: the caller's bounds.
+    let (xi, xj, zi, zj) = unsafe { (pick(x, i), pick(x, j), pick(z, i), pick(z, j)) };
+    let dx = min_image(
+        _mm256_sub_pd(xj, xi),
+        _mm256_set1_pd(p.width),
+        _mm256_set1_pd(p.half_width),
+        _mm256_set1_pd(-p.half_width),
+    );
+    let dz = _mm256_sub_pd(zj, zi);
+    let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
+    (dx, dz, r2)
+}
+
+/// The belt loop: sets `fx`, `fz` to the belt's force on each disc (0 off the belt) and adds
+/// the contacts' terms to `t`, as the scalar loop of [`super::evaluate`] does, to the bit. The
+/// overlap test runs four discs at a time; the few discs on the belt, and the last discs that
+/// do not fill a vector, are evaluated one by one, in order, by the scalar code itself.
+///
+/// Panics where a per-disc slice is shorter than the radii.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn belt<const SHEAR: bool>(
+    t: &mut Tally,
+    p: &ForceParams,
+    belt: BeltState,
+    discs: BeltDiscs<'_>,
+    fx: &mut [f64],
+    fz: &mut [f64],
+) {
+    let (radius, z, vx, vz, inv_diameter, meff_belt) = discs;
+    let n = radius.len();
+    assert!(
+        [
+            z.len(),
+            vx.len(),
+            vz.len(),
+            inv_diameter.len(),
+            meff_belt.len(),
+            fx.len(),
+            fz.len()
+        ]
+        .iter()
+        .all(|&len| len >= n),
+        "a per-disc slice is shorter than the radii"
+    );
+    let (surface, zero) = (_mm256_set1_pd(belt.z), _mm256_setzero_pd());
+    let whole = n - n % LANES;
+    let mut k = 0;
+    while k < whole {
+        // SAFETY: the lanes read and write `k..k + 4`, in bounds of every slice.
+        let mut touching = unsafe {
+            let r = _mm256_loadu_pd(radius.as_ptr().add(k));
+            let zk = _mm256_loadu_pd(z.as_ptr().add(k));
+            _mm256_storeu_pd(fx.as_mut_ptr().add(k), zero);
+            _mm256_storeu_pd(fz.as_mut_ptr().add(k), zero);
+            // `delta > 0`, false for NaN as in the scalar test.
+            let delta = _mm256_sub_pd(r, _mm256_sub_pd(zk, surface));
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(delta, zero)) as u32
+        };
+        while touching != 0 {
+            let i = k + touching.trailing_zeros() as usize;
+            let delta = radius[i] - (z[i] - belt.z);
+            (fx[i], fz[i]) = belt_contact::<SHEAR>(t, p, belt, discs, i, delta);
+            touching &= touching - 1;
+        }
+        k += LANES;
+    }
+    for i in whole..n {
+        let delta = radius[i] - (z[i] - belt.z);
+        if delta > 0.0 {
+            (fx[i], fz[i]) = belt_contact::<SHEAR>(t, p, belt, discs, i, delta);
+        } else {
+            fx[i] = 0.0;
+            fz[i] = 0.0;
+        }
+    }
+}
+
+/// The pair loop: adds every touching pair's forces to `fx`, `fz` and its terms to `t`, as the
+/// scalar loop of [`super::evaluate`] does, to the bit. `contacts` is scratch of at least
+/// `pair_i.len() + WIDE_EXTRA` entries.
+///
+/// Panics, as the scalar loop's indexing does, where a listed disc is out of range, and where
+/// the slices' lengths do not fit (`contacts` shorter than the list, a per-disc slice shorter
+/// than `kin.x`, the pair arrays of different lengths).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn pairs<const SHEAR: bool>(
+    t: &mut Tally,
+    p: &ForceParams,
+    kin: Kinematics<'_>,
+    inv_diameter: &[f64],
+    (pair_i, pair_j, pair_sum, pair_meff): (&[u32], &[u32], &[f64], &[f64]),
+    contacts: &mut [u32],
+    fx: &mut [f64],
+    fz: &mut [f64],
+) {
+    let pairs = pair_i.len();
+    let n = kin.x.len();
+    assert!(
+        pair_j.len() == pairs
+            && pair_sum.len() == pairs
+            && pair_meff.len() == pairs
+            && contacts.len() >= pairs + WIDE_EXTRA
+            && pairs <= i32::MAX as usize,
+        "the pair arrays and their scratch do not fit"
+    );
+    assert!(
+        [
+            kin.z.len(),
+            kin.vx.len(),
+            kin.vz.len(),
+            inv_diameter.len(),
+            fx.len(),
+            fz.len()
+        ]
+        .iter()
+        .all(|&len| len >= n),
+        "a per-disc slice is shorter than the positions"
+    );
+    // Unsigned `v < n` as `(v ^ MIN) < (n ^ MIN)` signed.
+    let flip = _mm_set1_epi32(i32::MIN);
+    let discs = _mm_xor_si128(_mm_set1_epi32(n.min(u32::MAX as usize) as u32 as i32), flip);
+    let in_range =
+        |v: __m128i| _mm_movemask_epi8(_mm_cmplt_epi32(_mm_xor_si128(v, flip), discs)) == 0xffff;
+    let xz = (kin.x, kin.z);
+
+    // Pass 1: the touching pairs' indices, in list order. `!(r2 >= sum^2)`, as the scalar loop
+    // tests it, so that a NaN separation is evaluated (and trips the guard) there and here.
+    let whole = pairs - pairs % LANES;
+    let mut touching = 0usize;
+    let mut k = 0;
+    while k < whole {
+        // SAFETY: the lanes read `k..k + 4`, in bounds of the pair arrays; their disc indices
+        // are checked against n before they are used. `contacts` has room for
+        // `pairs + WIDE_EXTRA` entries (at least 4 more than the list) and `touching <= k`, so
+        // the 4 entries stored fit.
+        unsafe {
+            let (i, j) = (load_u32(pair_i, k), load_u32(pair_j, k));
+            assert!(in_range(i) && in_range(j), "a listed pair is out of range");
+            let (i, j) = (lanes_of(i), lanes_of(j));
+            let (_, _, r2) = separation(p, xz, i, j);
+            let sum = _mm256_loadu_pd(pair_sum.as_ptr().add(k));
+            let keep = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NGE_UQ>(r2, _mm256_mul_pd(sum, sum)))
+                as usize;
+            let kept = _mm_add_epi32(
+                _mm_set1_epi32(k as i32),
+                _mm_loadu_si128(PACK[keep].as_ptr().cast()),
+            );
+            _mm_storeu_si128(contacts.as_mut_ptr().add(touching).cast(), kept);
+            touching += keep.count_ones() as usize;
+        }
+        k += LANES;
+    }
+    for k in whole..pairs {
+        let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
+        let dx = crate::math::min_image(kin.x[j] - kin.x[i], p.width, p.half_width);
+        let dz = kin.z[j] - kin.z[i];
+        let sum = pair_sum[k];
+        if !(dx * dx + dz * dz >= sum * sum) {
+            contacts[touching] = k as u32;
+            touching += 1;
+        }
+    }
+
+    // Pass 2: the touching pairs, four at a time.
+    let neg_stiffness = _mm256_set1_pd(-p.stiffness);
+    let half_stiffness = _mm256_set1_pd(0.5 * p.stiffness);
+    let damping_n = _mm256_set1_pd(p.damping_normal_over_dt);
+    let damping_s = _mm256_set1_pd(p.damping_shear_over_dt);
+    let neg_damping_s = _mm256_set1_pd(-p.damping_shear_over_dt);
+    let zero = _mm256_setzero_pd();
+    let one = _mm256_set1_pd(1.0);
+    let minus_one = _mm256_set1_pd(-1.0);
+    let touching = &contacts[..touching];
+    // The energies in the lanes of `LaneSums`: vector c's lane l holds contact 4 c + l, which
+    // goes to lane 4 (c mod 2) + l of the sums.
+    let mut elastic_sum = [zero; 2];
+    let mut dissipated_sum = [zero; 2];
+    let whole = touching.len() - touching.len() % LANES;
+    let mut c = 0;
+    while c < whole {
+        let half = (c / LANES) % 2;
+        let mut out = [[0.0f64; LANES]; 3];
+        // SAFETY: the lanes read `touching[c..c + 4]`: pair indices below `pairs`, which pass 1
+        // stored, whose discs it checked to be below n, the length of every per-disc slice;
+        // the stores write whole local arrays.
+        let (i, j) = unsafe {
+            let ks = load_u32(touching, c);
+            let (i, j) = (pick_u32(pair_i, ks), pick_u32(pair_j, ks));
+            let ks = lanes_of(ks);
+            let (i, j) = (lanes_of(i), lanes_of(j));
+            let (sum, meff) = (pick(pair_sum, ks), pick(pair_meff, ks));
+            let (vxi, vxj) = (pick(kin.vx, i), pick(kin.vx, j));
+            let (vzi, vzj) = (pick(kin.vz, i), pick(kin.vz, j));
+            let (idi, idj) = (pick(inv_diameter, i), pick(inv_diameter, j));
+            let (dx, dz, r2) = separation(p, xz, i, j);
+            let r = _mm256_sqrt_pd(r2);
+            let inv_r = _mm256_div_pd(one, r);
+            let nx = _mm256_mul_pd(dx, inv_r);
+            let nz = _mm256_mul_pd(dz, inv_r);
+            let delta = _mm256_sub_pd(sum, r);
+            let dvx = _mm256_sub_pd(vxi, vxj);
+            let dvz = _mm256_sub_pd(vzi, vzj);
+            let vn = _mm256_add_pd(_mm256_mul_pd(dvx, nx), _mm256_mul_pd(dvz, nz));
+            let dn_meff = _mm256_mul_pd(damping_n, meff);
+            let fn_ = _mm256_sub_pd(
+                _mm256_mul_pd(neg_stiffness, delta),
+                _mm256_mul_pd(dn_meff, vn),
+            );
+            let mut fxi = _mm256_mul_pd(fn_, nx);
+            let mut fzi = _mm256_mul_pd(fn_, nz);
+            let elastic = _mm256_mul_pd(_mm256_mul_pd(half_stiffness, delta), delta);
+            let dissipated_n = _mm256_mul_pd(_mm256_mul_pd(dn_meff, vn), vn);
+            elastic_sum[half] = _mm256_add_pd(elastic_sum[half], elastic);
+            dissipated_sum[half] = _mm256_add_pd(dissipated_sum[half], dissipated_n);
+            if SHEAR {
+                // `-dvx` as a product with -1, exact, with the sign of a zero flipped too.
+                let neg_dvx = _mm256_mul_pd(minus_one, dvx);
+                let vt = _mm256_add_pd(_mm256_mul_pd(neg_dvx, nz), _mm256_mul_pd(dvz, nx));
+                let ft = _mm256_mul_pd(_mm256_mul_pd(neg_damping_s, meff), vt);
+                fxi = _mm256_sub_pd(fxi, _mm256_mul_pd(ft, nz));
+                fzi = _mm256_add_pd(fzi, _mm256_mul_pd(ft, nx));
+                let dissipated_s =
+                    _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(damping_s, meff), vt), vt);
+                dissipated_sum[half] = _mm256_add_pd(dissipated_sum[half], dissipated_s);
+            }
+            let ratio = _mm256_mul_pd(delta, _mm256_max_pd(idi, idj));
+            for (slot, v) in out.iter_mut().zip([fxi, fzi, ratio]) {
+                _mm256_storeu_pd(slot.as_mut_ptr(), v);
+            }
+            (i, j)
+        };
+        let [fxs, fzs, ratio] = &out;
+        for l in 0..LANES {
+            let (i, j) = (i[l], j[l]);
+            fx[i] += fxs[l];
+            fz[i] += fzs[l];
+            fx[j] -= fxs[l];
+            fz[j] -= fzs[l];
+            if ratio[l] > t.max_overlap {
+                t.max_overlap = ratio[l];
+                t.worst = i as u32;
+            }
+        }
+        c += LANES;
+    }
+    let mut sums = LaneSums::default();
+    // SAFETY: each store writes four entries of a local array of 8.
+    unsafe {
+        for (half, at) in [(0, 0), (1, LANES)] {
+            _mm256_storeu_pd(sums.elastic.as_mut_ptr().add(at), elastic_sum[half]);
+            _mm256_storeu_pd(sums.dissipated.as_mut_ptr().add(at), dissipated_sum[half]);
+        }
+    }
+    for (c, &k) in touching.iter().enumerate().skip(whole) {
+        super::pair_contact::<SHEAR>(
+            t,
+            &mut sums,
+            c % 8,
+            p,
+            kin,
+            inv_diameter,
+            (pair_i, pair_j, pair_sum, pair_meff),
+            k as usize,
+            fx,
+            fz,
+        );
+    }
+    if pairs > 0 {
+        sums.add_to(t);
+    }
+}
