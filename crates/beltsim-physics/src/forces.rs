@@ -147,6 +147,51 @@ pub(crate) type BeltDiscs<'a> = (
     &'a [f64],
 );
 
+/// The number of discs of the explicit belt loops, after their bounds check: panics where a
+/// per-disc slice is shorter than the radii.
+#[cfg(target_arch = "x86_64")]
+fn belt_discs_checked(discs: BeltDiscs<'_>, fx: &[f64], fz: &[f64]) -> usize {
+    let (radius, z, vx, vz, inv_diameter, meff_belt) = discs;
+    let n = radius.len();
+    let lens = [z, vx, vz, inv_diameter, meff_belt, fx, fz].map(<[f64]>::len);
+    assert!(
+        lens.iter().all(|&len| len >= n),
+        "a per-disc slice is shorter than the radii"
+    );
+    n
+}
+
+/// `(pairs, discs)` of the explicit pair loops, after their bounds check: panics where the
+/// pair arrays differ in length, their scratch `contacts` is shorter than the list and
+/// [`WIDE_EXTRA`], there are more than `i32::MAX` pairs, or a per-disc slice is shorter than
+/// the positions.
+#[cfg(target_arch = "x86_64")]
+fn pairs_checked(
+    kin: Kinematics<'_>,
+    inv_diameter: &[f64],
+    (pair_i, pair_j, pair_sum, pair_meff): (&[u32], &[u32], &[f64], &[f64]),
+    contacts: &[u32],
+    fx: &[f64],
+    fz: &[f64],
+) -> (usize, usize) {
+    let pairs = pair_i.len();
+    let n = kin.x.len();
+    assert!(
+        pair_j.len() == pairs
+            && pair_sum.len() == pairs
+            && pair_meff.len() == pairs
+            && contacts.len() >= pairs + WIDE_EXTRA
+            && pairs <= i32::MAX as usize,
+        "the pair arrays and their scratch do not fit"
+    );
+    let lens = [kin.z, kin.vx, kin.vz, inv_diameter, fx, fz].map(<[f64]>::len);
+    assert!(
+        lens.iter().all(|&len| len >= n),
+        "a per-disc slice is shorter than the positions"
+    );
+    (pairs, n)
+}
+
 /// The belt's force on disc `i`, which overlaps it by `delta > 0` (m), as `(f_x, f_z)` per
 /// `<m>`; its energies, its overlap and the contact count go to `t`.
 #[inline(always)]

@@ -118,22 +118,8 @@ pub(super) fn belt<const SHEAR: bool>(
     fx: &mut [f64],
     fz: &mut [f64],
 ) {
-    let (radius, z, vx, vz, inv_diameter, meff_belt) = discs;
-    let n = radius.len();
-    assert!(
-        [
-            z.len(),
-            vx.len(),
-            vz.len(),
-            inv_diameter.len(),
-            meff_belt.len(),
-            fx.len(),
-            fz.len()
-        ]
-        .iter()
-        .all(|&len| len >= n),
-        "a per-disc slice is shorter than the radii"
-    );
+    let n = super::belt_discs_checked(discs, fx, fz);
+    let (radius, z) = (discs.0, discs.1);
     let (surface, zero) = (_mm512_set1_pd(belt.z), _mm512_setzero_pd());
     let mut k = 0;
     while k < n {
@@ -179,29 +165,8 @@ pub(super) fn pairs<const SHEAR: bool>(
     fx: &mut [f64],
     fz: &mut [f64],
 ) {
-    let pairs = pair_i.len();
-    let n = kin.x.len();
-    assert!(
-        pair_j.len() == pairs
-            && pair_sum.len() == pairs
-            && pair_meff.len() == pairs
-            && contacts.len() >= pairs + WIDE_EXTRA
-            && pairs <= i32::MAX as usize,
-        "the pair arrays and their scratch do not fit"
-    );
-    assert!(
-        [
-            kin.z.len(),
-            kin.vx.len(),
-            kin.vz.len(),
-            inv_diameter.len(),
-            fx.len(),
-            fz.len()
-        ]
-        .iter()
-        .all(|&len| len >= n),
-        "a per-disc slice is shorter than the positions"
-    );
+    let pair_arrays = (pair_i, pair_j, pair_sum, pair_meff);
+    let (pairs, n) = super::pairs_checked(kin, inv_diameter, pair_arrays, contacts, fx, fz);
     // Gather indices are signed 32-bit: a disc past i32::MAX fails the range check.
     let discs = _mm512_set1_epi32(n.min(i32::MAX as usize) as i32);
     let in_range = |v: __m256i, mask: __mmask8| {
