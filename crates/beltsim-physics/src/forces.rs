@@ -317,14 +317,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
 
     // The explicit loops' width and scratch, where they run.
     #[cfg(target_arch = "x86_64")]
-    let wide = wide.filter(|(v, c)| {
-        c.len() >= pair_i.len() + WIDE_EXTRA
-            && match v {
-                Vectors::Avx512 => crate::simd::runs(),
-                Vectors::Avx2 => crate::simd::runs_avx2(),
-                Vectors::Baseline => false,
-            }
-    });
+    let wide = wide.filter(|(v, c)| c.len() >= pair_i.len() + WIDE_EXTRA && v.runs());
     #[cfg(not(target_arch = "x86_64"))]
     let _ = wide;
 
@@ -334,12 +327,12 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
     let belt_in_vectors = match wide {
-        // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
+        // SAFETY: the CPU runs AVX-512F and POPCNT (`Vectors::runs`, above).
         Some((Vectors::Avx512, _)) => unsafe {
             avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
         },
-        // SAFETY: the CPU runs AVX2 (`simd::runs_avx2`, above).
+        // SAFETY: the CPU runs AVX2 (`Vectors::runs`, above).
         Some((Vectors::Avx2, _)) => unsafe {
             avx2::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
@@ -368,12 +361,12 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
     let scalar_pairs = match wide {
-        // SAFETY: the CPU runs AVX-512F and POPCNT (`simd::runs`, above).
+        // SAFETY: the CPU runs AVX-512F and POPCNT (`Vectors::runs`, above).
         Some((Vectors::Avx512, contacts)) => unsafe {
             avx512::pairs::<SHEAR>(&mut t, p, kin, inv_diameter, pair_arrays, contacts, fx, fz);
             0
         },
-        // SAFETY: the CPU runs AVX2 (`simd::runs_avx2`, above).
+        // SAFETY: the CPU runs AVX2 (`Vectors::runs`, above).
         Some((Vectors::Avx2, contacts)) => unsafe {
             avx2::pairs::<SHEAR>(&mut t, p, kin, inv_diameter, pair_arrays, contacts, fx, fz);
             0

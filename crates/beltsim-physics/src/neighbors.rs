@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::forces::WIDE_EXTRA;
 use crate::math::min_image;
+use crate::vectors::Vectors;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
@@ -232,13 +233,7 @@ impl VerletList {
             half_width,
             skin,
         };
-        #[cfg(target_arch = "x86_64")]
-        let wide = wide && crate::simd::runs();
-        #[cfg(not(target_arch = "x86_64"))]
-        let wide = {
-            let _ = wide;
-            false
-        };
+        let wide = wide && Vectors::Avx512.runs();
         match (grid, wide) {
             (None, false) => search.all_pairs(&mut found),
             (Some(rows), false) => {

@@ -1,22 +1,12 @@
-//! What the explicit vector loops share (`forces/avx512.rs`, `neighbors/avx512.rs`,
-//! `forces/avx2.rs`): whether the CPU runs them, lane masks, and the minimum image lane by lane.
+//! What the explicit AVX-512 loops share (`forces/avx512.rs`, `neighbors/avx512.rs`): lane
+//! masks and the minimum image lane by lane. Whether the CPU runs them is [`Vectors::runs`].
+//!
+//! [`Vectors::runs`]: crate::Vectors::runs
 
 use std::arch::x86_64::*;
 
 /// Lanes of one vector of doubles.
 pub(crate) const LANES: usize = 8;
-
-/// Whether the CPU runs the explicit AVX-512 loops (AVX-512F and POPCNT).
-#[inline]
-pub(crate) fn runs() -> bool {
-    std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("popcnt")
-}
-
-/// Whether the CPU runs the explicit AVX2 loops.
-#[inline]
-pub(crate) fn runs_avx2() -> bool {
-    std::is_x86_feature_detected!("avx2")
-}
 
 /// The lanes `0..count` (all 8 where `count >= 8`) as a mask.
 #[inline(always)]

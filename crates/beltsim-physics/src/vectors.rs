@@ -13,11 +13,12 @@ pub enum Vectors {
 }
 
 impl Vectors {
-    /// The widest this CPU runs.
+    /// The widest this CPU runs (AVX-512 where it has AVX-512F and POPCNT, which the explicit
+    /// AVX-512 loops use too).
     pub fn detect() -> Vectors {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx512f") {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("popcnt") {
                 return Vectors::Avx512;
             }
             if std::is_x86_feature_detected!("avx2") {
@@ -27,12 +28,18 @@ impl Vectors {
         Vectors::Baseline
     }
 
+    /// Whether this CPU runs this width: the features of its builds of the step loop and of
+    /// its explicit loops.
+    #[inline]
+    pub fn runs(self) -> bool {
+        self <= Vectors::detect()
+    }
+
     /// Every width this CPU runs, narrowest first.
     pub fn available() -> Vec<Vectors> {
-        let widest = Vectors::detect();
         [Vectors::Baseline, Vectors::Avx2, Vectors::Avx512]
             .into_iter()
-            .filter(|&v| v <= widest)
+            .filter(|v| v.runs())
             .collect()
     }
 }
