@@ -225,6 +225,51 @@ pub(crate) fn belt_contact<const SHEAR: bool>(
     (fxc, fzc)
 }
 
+/// The contact test of listed pair `k`: where its discs touch (`!(r2 >= sum^2)`, so that a NaN
+/// separation counts as touching and trips the guard), `(i, j, dx, dz, r2)`: the discs, their
+/// separation (m, x by minimum image) and its square (m^2).
+#[inline(always)]
+pub(crate) fn pair_touches(
+    p: &ForceParams,
+    (x, z): (&[f64], &[f64]),
+    (pair_i, pair_j, pair_sum): (&[u32], &[u32], &[f64]),
+    k: usize,
+) -> Option<(usize, usize, f64, f64, f64)> {
+    let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
+    let dx = min_image(x[j] - x[i], p.width, p.half_width);
+    let dz = z[j] - z[i];
+    let r2 = dx * dx + dz * dz;
+    let sum = pair_sum[k];
+    if r2 >= sum * sum {
+        return None;
+    }
+    Some((i, j, dx, dz, r2))
+}
+
+/// The belt loop over the discs `discs_at`, one by one: sets `fx`, `fz` to the belt's force
+/// on each (0 off the belt) and adds the contacts' terms to `t`.
+#[inline(always)]
+pub(crate) fn belt_scalar<const SHEAR: bool>(
+    t: &mut Tally,
+    p: &ForceParams,
+    belt: BeltState,
+    discs: BeltDiscs<'_>,
+    discs_at: std::ops::Range<usize>,
+    fx: &mut [f64],
+    fz: &mut [f64],
+) {
+    let (radius, z) = (discs.0, discs.1);
+    for i in discs_at {
+        let delta = radius[i] - (z[i] - belt.z);
+        if delta > 0.0 {
+            (fx[i], fz[i]) = belt_contact::<SHEAR>(t, p, belt, discs, i, delta);
+        } else {
+            fx[i] = 0.0;
+            fz[i] = 0.0;
+        }
+    }
+}
+
 /// The listed pair `k`: if its discs touch, adds its forces to `fx`, `fz`, its energies to
 /// lane `lane` of `sums` and its overlap to `t`, and returns true.
 #[allow(clippy::too_many_arguments)]
@@ -241,14 +286,10 @@ pub(crate) fn pair_contact<const SHEAR: bool>(
     fx: &mut [f64],
     fz: &mut [f64],
 ) -> bool {
-    let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
-    let dx = min_image(x[j] - x[i], p.width, p.half_width);
-    let dz = z[j] - z[i];
-    let r2 = dx * dx + dz * dz;
-    let sum = pair_sum[k];
-    if r2 >= sum * sum {
+    let Some((i, j, dx, dz, r2)) = pair_touches(p, (x, z), (pair_i, pair_j, pair_sum), k) else {
         return false;
-    }
+    };
+    let sum = pair_sum[k];
     let r = r2.sqrt();
     let inv_r = 1.0 / r;
     let (nx, nz) = (dx * inv_r, dz * inv_r);
@@ -342,15 +383,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     #[cfg(not(target_arch = "x86_64"))]
     let belt_in_vectors = false;
     if !belt_in_vectors {
-        for i in 0..n {
-            let delta = radius[i] - (z[i] - belt.z);
-            if delta > 0.0 {
-                (fx[i], fz[i]) = belt_contact::<SHEAR>(&mut t, p, belt, belt_discs, i, delta);
-            } else {
-                fx[i] = 0.0;
-                fz[i] = 0.0;
-            }
-        }
+        belt_scalar::<SHEAR>(&mut t, p, belt, belt_discs, 0..n, fx, fz);
     }
 
     let pairs = pair_i.len();

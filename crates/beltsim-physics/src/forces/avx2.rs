@@ -95,25 +95,6 @@ fn lanes_of(v: __m128i) -> Lanes4 {
     ]
 }
 
-/// `v[idx]` (`u32`), lane by lane, by four scalar loads.
-///
-/// # Safety
-/// Every index is in bounds of `v`.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn pick_u32(v: &[u32], idx: __m128i) -> __m128i {
-    let at = lanes_of(idx);
-    // SAFETY: the caller's bounds.
-    unsafe {
-        _mm_setr_epi32(
-            *v.get_unchecked(at[0]) as i32,
-            *v.get_unchecked(at[1]) as i32,
-            *v.get_unchecked(at[2]) as i32,
-            *v.get_unchecked(at[3]) as i32,
-        )
-    }
-}
-
 /// The minimum image of `d` (m), lane by lane as [`crate::math::min_image`]: `d - width` where
 /// `d > half`, else `d + width` where `d < -half` (`neg_half` = `-half`).
 #[inline]
@@ -191,15 +172,7 @@ pub(super) fn belt<const SHEAR: bool>(
         }
         k += LANES;
     }
-    for i in whole..n {
-        let delta = radius[i] - (z[i] - belt.z);
-        if delta > 0.0 {
-            (fx[i], fz[i]) = belt_contact::<SHEAR>(t, p, belt, discs, i, delta);
-        } else {
-            fx[i] = 0.0;
-            fz[i] = 0.0;
-        }
-    }
+    super::belt_scalar::<SHEAR>(t, p, belt, discs, whole..n, fx, fz);
 }
 
 /// The pair loop: adds every touching pair's forces to `fx`, `fz` and its terms to `t`, as the
@@ -259,11 +232,7 @@ pub(super) fn pairs<const SHEAR: bool>(
         k += LANES;
     }
     for k in whole..pairs {
-        let (i, j) = (pair_i[k] as usize, pair_j[k] as usize);
-        let dx = crate::math::min_image(kin.x[j] - kin.x[i], p.width, p.half_width);
-        let dz = kin.z[j] - kin.z[i];
-        let sum = pair_sum[k];
-        if !(dx * dx + dz * dz >= sum * sum) {
+        if super::pair_touches(p, xz, (pair_i, pair_j, pair_sum), k).is_some() {
             contacts[touching] = k as u32;
             touching += 1;
         }
@@ -292,10 +261,9 @@ pub(super) fn pairs<const SHEAR: bool>(
         // stored, whose discs it checked to be below n, the length of every per-disc slice;
         // the stores write whole local arrays.
         let (i, j) = unsafe {
-            let ks = load_u32(touching, c);
-            let (i, j) = (pick_u32(pair_i, ks), pick_u32(pair_j, ks));
-            let ks = lanes_of(ks);
-            let (i, j) = (lanes_of(i), lanes_of(j));
+            let ks = lanes_of(load_u32(touching, c));
+            let i = ks.map(|k| *pair_i.get_unchecked(k) as usize);
+            let j = ks.map(|k| *pair_j.get_unchecked(k) as usize);
             let (sum, meff) = (pick(pair_sum, ks), pick(pair_meff, ks));
             let (vxi, vxj) = (pick(kin.vx, i), pick(kin.vx, j));
             let (vzi, vzj) = (pick(kin.vz, i), pick(kin.vz, j));
