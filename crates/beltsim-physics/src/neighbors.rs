@@ -15,7 +15,19 @@ use crate::math::min_image;
 use crate::vectors::Vectors;
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
+
+/// The pair search's code, a const parameter of [`Search::cells`]: the scalar loop, or the
+/// explicit AVX2 or AVX-512F loop.
+const SCALAR: u8 = 0;
+/// See [`SCALAR`].
+#[cfg(target_arch = "x86_64")]
+const AVX2: u8 = 1;
+/// See [`SCALAR`].
+#[cfg(target_arch = "x86_64")]
+const AVX512: u8 = 2;
 
 /// Pairs and obstacle candidates valid until a disc moves by half the skin.
 ///
@@ -148,11 +160,12 @@ impl VerletList {
     /// Build the list for discs at `(x, z)` (m) with radii `radius` (m) and masses `mass` (in
     /// `<m>`). `x` must already be wrapped into `[0, width)`.
     pub fn build(&mut self, x: &[f64], z: &[f64], radius: &[f64], mass: &[f64], g: &ListGeometry) {
-        self.build_with(x, z, radius, mass, g, false);
+        self.build_with(x, z, radius, mass, g, Vectors::Baseline);
     }
 
-    /// [`Self::build`], with the pair search in explicit AVX-512F vectors if `wide` and the CPU
-    /// runs them (the same list to the bit).
+    /// [`Self::build`], with the pair search in explicit vectors of the width `vectors` where
+    /// it is AVX2 or AVX-512 and the CPU runs it (the same list to the bit); the scalar search
+    /// otherwise.
     pub fn build_with(
         &mut self,
         x: &[f64],
@@ -160,7 +173,7 @@ impl VerletList {
         radius: &[f64],
         mass: &[f64],
         g: &ListGeometry,
-        wide: bool,
+        vectors: Vectors,
     ) {
         let n = x.len();
         self.builds += 1;
@@ -233,18 +246,30 @@ impl VerletList {
             half_width,
             skin,
         };
-        let wide = wide && Vectors::Avx512.runs();
-        match (grid, wide) {
-            (None, false) => search.all_pairs(&mut found),
-            (Some(rows), false) => {
-                search.cells::<false>(&self.cell_start, columns, rows, &mut found)
+        let vectors = if vectors.runs() {
+            vectors
+        } else {
+            Vectors::Baseline
+        };
+        match (grid, vectors) {
+            (None, Vectors::Baseline) => search.all_pairs(&mut found),
+            (Some(rows), Vectors::Baseline) => {
+                search.cells::<SCALAR>(&self.cell_start, columns, rows, &mut found)
             }
             #[cfg(target_arch = "x86_64")]
             #[allow(unsafe_code)]
-            // SAFETY: the CPU runs AVX-512F and POPCNT (checked above).
-            (grid, true) => unsafe { search.wide(&self.cell_start, columns, grid, &mut found) },
+            // SAFETY: the CPU runs AVX2 and POPCNT (`runs`, checked above).
+            (grid, Vectors::Avx2) => unsafe {
+                search.avx2(&self.cell_start, columns, grid, &mut found)
+            },
+            #[cfg(target_arch = "x86_64")]
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU runs AVX-512F and POPCNT (`runs`, checked above).
+            (grid, Vectors::Avx512) => unsafe {
+                search.wide(&self.cell_start, columns, grid, &mut found)
+            },
             #[cfg(not(target_arch = "x86_64"))]
-            (_, true) => unreachable!(),
+            (_, _) => unreachable!(),
         }
         found.finish(radius, mass);
         self.pair_i = found.i;
@@ -376,18 +401,29 @@ impl Search<'_> {
     }
 
     /// [`Self::scan`] of each slot of `slots` against `others`, or where that is `None`
-    /// against the slots after it in `slots`; [`Self::scan_wide`] if `WIDE`.
+    /// against the slots after it in `slots`; [`Self::scan_avx2`] or [`Self::scan_wide`] where
+    /// `MODE` is [`AVX2`] or [`AVX512`].
     #[inline(always)]
-    fn scan_block<const WIDE: bool>(
+    fn scan_block<const MODE: u8>(
         &self,
         slots: std::ops::Range<usize>,
         others: Option<std::ops::Range<usize>>,
         found: &mut Found,
     ) {
         #[cfg(target_arch = "x86_64")]
-        if WIDE {
+        if MODE == AVX2 {
             #[allow(unsafe_code)]
-            // SAFETY: `cells::<true>` is called from `wide` alone, which runs on a CPU with
+            // SAFETY: `cells::<AVX2>` is called from `avx2` alone, which runs on a CPU with
+            // AVX2 and POPCNT.
+            unsafe {
+                self.scan_avx2(slots, others, found);
+            }
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if MODE == AVX512 {
+            #[allow(unsafe_code)]
+            // SAFETY: `cells::<AVX512>` is called from `wide` alone, which runs on a CPU with
             // AVX-512F and POPCNT.
             unsafe {
                 self.scan_wide(slots, others, found);
@@ -404,13 +440,7 @@ impl Search<'_> {
     /// of cell c): per cell, its own pairs, then those with the half stencil of east and the
     /// three cells of the row above (x periodic).
     #[inline(always)]
-    fn cells<const WIDE: bool>(
-        &self,
-        start: &[u32],
-        columns: usize,
-        rows: usize,
-        found: &mut Found,
-    ) {
+    fn cells<const MODE: u8>(&self, start: &[u32], columns: usize, rows: usize, found: &mut Found) {
         for cx in 0..columns {
             for cz in 0..rows {
                 let c = cx * rows + cz;
@@ -419,7 +449,7 @@ impl Search<'_> {
                     continue;
                 }
                 // Within the cell.
-                self.scan_block::<WIDE>(a0..a1, None, found);
+                self.scan_block::<MODE>(a0..a1, None, found);
                 // Half stencil: east, and the three cells of the row above.
                 let col = |column: usize| column * rows;
                 let east = col((cx + 1) % columns) + cz;
@@ -431,7 +461,7 @@ impl Search<'_> {
                 }
                 for &o in others.iter().filter(|&&o| o != usize::MAX) {
                     let (b0, b1) = (start[o] as usize, start[o + 1] as usize);
-                    self.scan_block::<WIDE>(a0..a1, Some(b0..b1), found);
+                    self.scan_block::<MODE>(a0..a1, Some(b0..b1), found);
                 }
             }
         }

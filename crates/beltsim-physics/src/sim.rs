@@ -493,14 +493,13 @@ impl Simulation {
                 self.image[i] += k as i64;
             }
         }
-        let wide = self.vectors == Vectors::Avx512;
         self.list.build_with(
             &self.xs.r[0],
             &self.zs.r[0],
             &self.radius,
             &self.mass,
             &self.list_geometry,
-            wide,
+            self.vectors,
         );
         if n >= SORT_MIN_DISCS && self.list.builds % SORT_EVERY_BUILDS == 1 {
             self.permute_to_list_order();
@@ -510,7 +509,7 @@ impl Simulation {
                 &self.radius,
                 &self.mass,
                 &self.list_geometry,
-                wide,
+                self.vectors,
             );
         }
         Ok(())

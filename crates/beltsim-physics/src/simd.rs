@@ -1,7 +1,11 @@
-//! What the explicit AVX-512 loops share (`forces/avx512.rs`, `neighbors/avx512.rs`): lane
-//! masks and the minimum image lane by lane. Whether the CPU runs them is [`Vectors::runs`].
+//! What the explicit vector loops share: for AVX-512 (`forces/avx512.rs`,
+//! `neighbors/avx512.rs`) lane masks and the minimum image lane by lane; for AVX2 ([`avx2`]:
+//! `forces/avx2.rs`, `neighbors/avx2.rs`) the minimum image and the table that packs kept lanes.
+//! Whether the CPU runs them is [`Vectors::runs`].
 //!
 //! [`Vectors::runs`]: crate::Vectors::runs
+
+pub(crate) mod avx2;
 
 use std::arch::x86_64::*;
 

@@ -91,15 +91,25 @@ fn list_contains_exactly_the_pairs_within_the_cutoff() {
         };
         let mut list = VerletList::with_capacity(n);
         list.build(&c.x, &c.z, &c.radius, &mass, &g);
-        // The search in AVX-512 vectors (where the CPU has them: the cell search, for cells of
-        // up to 8 discs and of more, and the all-pairs search of fewer than 32 discs) finds the
-        // same pairs in the same order.
-        let mut wide = VerletList::with_capacity(n);
-        wide.build_with(&c.x, &c.z, &c.radius, &mass, &g, true);
-        assert_eq!(wide.pair_i, list.pair_i, "seed {seed}");
-        assert_eq!(wide.pair_j, list.pair_j, "seed {seed}");
-        assert_eq!(bits(&wide.pair_sum), bits(&list.pair_sum), "seed {seed}");
-        assert_eq!(bits(&wide.pair_meff), bits(&list.pair_meff), "seed {seed}");
+        // The search in AVX2 and AVX-512 vectors (each where the CPU has it: the cell search,
+        // for cells of up to 8 discs and of more, and the all-pairs search of fewer than 32
+        // discs) finds the same pairs in the same order.
+        for v in Vectors::available() {
+            let mut wide = VerletList::with_capacity(n);
+            wide.build_with(&c.x, &c.z, &c.radius, &mass, &g, v);
+            assert_eq!(wide.pair_i, list.pair_i, "seed {seed}, {v:?}");
+            assert_eq!(wide.pair_j, list.pair_j, "seed {seed}, {v:?}");
+            assert_eq!(
+                bits(&wide.pair_sum),
+                bits(&list.pair_sum),
+                "seed {seed}, {v:?}"
+            );
+            assert_eq!(
+                bits(&wide.pair_meff),
+                bits(&list.pair_meff),
+                "seed {seed}, {v:?}"
+            );
+        }
         let mut got: Vec<(u32, u32)> = list
             .pair_i
             .iter()

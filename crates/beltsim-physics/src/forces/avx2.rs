@@ -21,34 +21,12 @@ use std::arch::x86_64::*;
 
 use super::WIDE_EXTRA;
 use super::{belt_contact, BeltDiscs, BeltState, ForceParams, Kinematics, LaneSums, Tally};
-
-/// Lanes of one AVX2 vector of doubles.
-const LANES: usize = 4;
+use crate::simd::avx2::{min_image, LANES, PACK};
 
 const _: () = assert!(
     WIDE_EXTRA >= LANES,
     "the scratch must hold a whole vector's store"
 );
-
-/// For each pattern of touching lanes (bit l for lane l), the touching lanes in order, packed
-/// to the front (the entries past them are never kept).
-const PACK: [[u32; 4]; 16] = {
-    let mut t = [[0u32; 4]; 16];
-    let mut m = 0;
-    while m < 16 {
-        let mut at = 0;
-        let mut l = 0;
-        while l < 4 {
-            if m & (1 << l) != 0 {
-                t[m][at] = l as u32;
-                at += 1;
-            }
-            l += 1;
-        }
-        m += 1;
-    }
-    t
-};
 
 /// The disc (or pair) indices of four lanes.
 type Lanes4 = [usize; LANES];
@@ -93,17 +71,6 @@ fn lanes_of(v: __m128i) -> Lanes4 {
         _mm_extract_epi32::<2>(v) as u32 as usize,
         _mm_extract_epi32::<3>(v) as u32 as usize,
     ]
-}
-
-/// The minimum image of `d` (m), lane by lane as [`crate::math::min_image`]: `d - width` where
-/// `d > half`, else `d + width` where `d < -half` (`neg_half` = `-half`).
-#[inline]
-#[target_feature(enable = "avx2")]
-fn min_image(d: __m256d, width: __m256d, half: __m256d, neg_half: __m256d) -> __m256d {
-    let above = _mm256_cmp_pd::<_CMP_GT_OQ>(d, half);
-    let below = _mm256_andnot_pd(above, _mm256_cmp_pd::<_CMP_LT_OQ>(d, neg_half));
-    let d = _mm256_blendv_pd(d, _mm256_sub_pd(d, width), above);
-    _mm256_blendv_pd(d, _mm256_add_pd(d, width), below)
 }
 
 /// Separation `(dx, dz)` (m, x by minimum image) of the pairs `(i, j)`, and `dx^2 + dz^2`

@@ -153,7 +153,7 @@ impl Search<'_> {
         found: &mut Found,
     ) {
         match rows {
-            Some(rows) => self.cells::<true>(start, columns, rows, found),
+            Some(rows) => self.cells::<{ super::AVX512 }>(start, columns, rows, found),
             None => self.scan_wide(0..self.order.len(), None, found),
         }
     }

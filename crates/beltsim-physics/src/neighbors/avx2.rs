@@ -1,0 +1,175 @@
+//! The list build's pair search in explicit AVX2 vectors: the same pairs in the same order as
+//! the scalar search of [`super::Search`], to the bit.
+//!
+//! A slot's candidates in one cell are tested four at a time: a cell holds a few discs, so most
+//! of a slot's candidates in a cell fill one vector, read by masked loads, with no loop over
+//! the candidates whose trip count the branch predictor would miss. The kept lanes are packed
+//! to the front with the table of the sixteen lane patterns and stored whole.
+
+#![allow(unsafe_code)]
+
+use std::arch::x86_64::*;
+
+use super::{Found, Search};
+use crate::simd::avx2::{min_image, LANES, PACK};
+
+/// `VALID[k]`: the first `k` of four 64-bit lanes set (the mask of a masked load).
+static VALID: [[i64; 4]; 5] = [
+    [0, 0, 0, 0],
+    [-1, 0, 0, 0],
+    [-1, -1, 0, 0],
+    [-1, -1, -1, 0],
+    [-1, -1, -1, -1],
+];
+
+/// `VALID32[k]`: the first `k` of four 32-bit lanes set.
+static VALID32: [[i32; 4]; 5] = [
+    [0, 0, 0, 0],
+    [-1, 0, 0, 0],
+    [-1, -1, 0, 0],
+    [-1, -1, -1, 0],
+    [-1, -1, -1, -1],
+];
+
+impl Search<'_> {
+    /// [`Self::scan`] of each slot of `slots` in AVX2 vectors, against `others` or, where that
+    /// is `None`, against the slots after it in `slots` (the pairs within a cell): the same
+    /// pairs in the same order. Each lane does the scalar test's operations.
+    #[inline]
+    #[target_feature(enable = "avx2,popcnt")]
+    pub(super) fn scan_avx2(
+        &self,
+        slots: std::ops::Range<usize>,
+        others: Option<std::ops::Range<usize>>,
+        found: &mut Found,
+    ) {
+        let candidates = match &others {
+            Some(o) => slots.len() * o.len(),
+            None => slots.len() * slots.len().saturating_sub(1) / 2,
+        };
+        // Each vector's store writes 4 entries, whatever it keeps.
+        let need = found.len + candidates + LANES;
+        if found.i.len() < need {
+            found.grow(need);
+        }
+        let n = self.order.len();
+        assert!(
+            slots.end <= n
+                && others.as_ref().is_none_or(|o| o.end <= n)
+                && self.x.len() == n
+                && self.z.len() == n
+                && self.r.len() == n,
+            "the search's slots are within its arrays"
+        );
+        let test = PairTest::new(self);
+        let mut len = found.len;
+        let (fi, fj) = (found.i.as_mut_ptr(), found.j.as_mut_ptr());
+        for a in slots.clone() {
+            let bs = others.clone().unwrap_or(a + 1..slots.end);
+            let one = (
+                _mm256_set1_pd(self.x[a]),
+                _mm256_set1_pd(self.z[a]),
+                _mm256_set1_pd(self.r[a]),
+                _mm_set1_epi32(self.order[a] as i32),
+            );
+            let mut b = bs.start;
+            while b < bs.end {
+                let k = (bs.end - b).min(LANES);
+                // SAFETY: the masks' `k` lanes read `b..b + k`, within `bs` and so within the
+                // four arrays (asserted above); each store writes 4 entries at `len`, which is
+                // at most the pairs found so far plus the candidates tested so far, within the
+                // room made above.
+                unsafe {
+                    let valid = _mm256_loadu_si256(VALID[k].as_ptr().cast());
+                    let valid32 = _mm_loadu_si128(VALID32[k].as_ptr().cast());
+                    let other = (
+                        _mm256_maskload_pd(self.x.as_ptr().add(b), valid),
+                        _mm256_maskload_pd(self.z.as_ptr().add(b), valid),
+                        _mm256_maskload_pd(self.r.as_ptr().add(b), valid),
+                        _mm_maskload_epi32(self.order.as_ptr().add(b).cast(), valid32),
+                    );
+                    len = test.emit(one, other, _mm256_castsi256_pd(valid), (fi, fj), len);
+                }
+                b += LANES;
+            }
+        }
+        found.len = len;
+    }
+
+    /// The search in AVX2 vectors: [`Self::cells`] on a grid of `rows` rows, else
+    /// [`Self::all_pairs`].
+    #[inline(never)]
+    #[target_feature(enable = "avx2,popcnt")]
+    pub(super) fn avx2(
+        &self,
+        start: &[u32],
+        columns: usize,
+        rows: Option<usize>,
+        found: &mut Found,
+    ) {
+        match rows {
+            Some(rows) => self.cells::<{ super::AVX2 }>(start, columns, rows, found),
+            None => self.scan_avx2(0..self.order.len(), None, found),
+        }
+    }
+}
+
+/// The pair search's test in AVX2 vectors: the constants, broadcast once.
+#[derive(Clone, Copy)]
+struct PairTest {
+    width: __m256d,
+    half: __m256d,
+    neg_half: __m256d,
+    skin: __m256d,
+}
+
+/// x, z, radius (m) and disc index of four candidates, one per lane.
+type Candidates = (__m256d, __m256d, __m256d, __m128i);
+
+impl PairTest {
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn new(s: &Search<'_>) -> Self {
+        Self {
+            width: _mm256_set1_pd(s.width),
+            half: _mm256_set1_pd(s.half_width),
+            neg_half: _mm256_set1_pd(-s.half_width),
+            skin: _mm256_set1_pd(s.skin),
+        }
+    }
+
+    /// Write the pairs `(a, b)` of the lanes of `valid` closer than `r_a + r_b + skin` at `at`
+    /// of the pair arrays `(i, j)`, in lane order, as `(min, max)` of their disc indices, and
+    /// return `at` plus their number: lane by lane the scalar [`Search::scan`]'s `min_image`,
+    /// `(r_a + r_b) + skin` and `dx^2 + dz^2 < c^2`.
+    ///
+    /// # Safety
+    /// Both arrays have room for 4 entries from `at`.
+    #[inline]
+    #[target_feature(enable = "avx2,popcnt")]
+    unsafe fn emit(
+        &self,
+        a: Candidates,
+        b: Candidates,
+        valid: __m256d,
+        (i, j): (*mut u32, *mut u32),
+        at: usize,
+    ) -> usize {
+        let ((xa, za, ra, ia), (xb, zb, rb, ib)) = (a, b);
+        let dx = min_image(_mm256_sub_pd(xb, xa), self.width, self.half, self.neg_half);
+        let dz = _mm256_sub_pd(zb, za);
+        let c = _mm256_add_pd(_mm256_add_pd(ra, rb), self.skin);
+        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
+        let keep = _mm256_and_pd(valid, _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(c, c)));
+        let m = _mm256_movemask_pd(keep) as usize;
+        // SAFETY: `m` < 16; 4 entries from `at`, within the caller's room.
+        unsafe {
+            let pack = _mm_loadu_si128(PACK.get_unchecked(m).as_ptr().cast());
+            let packed =
+                |v: __m128i| _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(v), pack));
+            _mm_storeu_si128(i.add(at).cast(), packed(_mm_min_epu32(ia, ib)));
+            _mm_storeu_si128(j.add(at).cast(), packed(_mm_max_epu32(ia, ib)));
+        }
+        at + m.count_ones() as usize
+    }
+}
