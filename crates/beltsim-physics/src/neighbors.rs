@@ -219,11 +219,18 @@ impl VerletList {
         sorted.x.clear();
         sorted.z.clear();
         sorted.r.clear();
-        for &i in &self.order {
+        sorted.x.resize(n, 0.0);
+        sorted.z.resize(n, 0.0);
+        sorted.r.resize(n, 0.0);
+        for (((&i, sx), sz), sr) in self
+            .order
+            .iter()
+            .zip(&mut sorted.x)
+            .zip(&mut sorted.z)
+            .zip(&mut sorted.r)
+        {
             let i = i as usize;
-            sorted.x.push(x[i]);
-            sorted.z.push(z[i]);
-            sorted.r.push(radius[i]);
+            (*sx, *sz, *sr) = (x[i], z[i], radius[i]);
         }
         let mut found = Found {
             i: std::mem::take(&mut self.pair_i),
@@ -305,25 +312,29 @@ impl VerletList {
         let cells = columns * rows;
 
         self.cell_of.clear();
+        self.cell_of.resize(n, 0);
         self.cell_start.clear();
         self.cell_start.resize(cells + 1, 0);
-        for i in 0..n {
-            let cx = ((x[i] * inv_cell_width) as usize).min(columns - 1);
-            let cz = (((z[i] - zmin) * inv_cell_height) as usize).min(rows - 1);
+        // Slices held in locals, so that their lengths stay in registers across the stores.
+        let (cell_of, start) = (&mut self.cell_of[..], &mut self.cell_start[..]);
+        for ((&xi, &zi), cell) in x.iter().zip(z).zip(cell_of.iter_mut()) {
+            let cx = ((xi * inv_cell_width) as usize).min(columns - 1);
+            let cz = (((zi - zmin) * inv_cell_height) as usize).min(rows - 1);
             let c = cx * rows + cz;
-            self.cell_of.push(c as u32);
-            self.cell_start[c + 1] += 1;
+            *cell = c as u32;
+            start[c + 1] += 1;
         }
         for c in 0..cells {
-            self.cell_start[c + 1] += self.cell_start[c];
+            start[c + 1] += start[c];
         }
         self.order.resize(n, 0);
         self.cell_fill.clear();
         self.cell_fill.extend_from_slice(&self.cell_start[..cells]);
-        for i in 0..n {
-            let c = self.cell_of[i] as usize;
-            self.order[self.cell_fill[c] as usize] = i as u32;
-            self.cell_fill[c] += 1;
+        let (order, fill) = (&mut self.order[..], &mut self.cell_fill[..]);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let c = c as usize;
+            order[fill[c] as usize] = i as u32;
+            fill[c] += 1;
         }
         rows
     }
@@ -479,15 +490,36 @@ impl Found {
     }
 
     /// Trim the pairs to those kept and give each its `r_i + r_j` and reduced mass, as the
-    /// force loop computed them per step (sums and products commute exactly).
+    /// force loop computed them per step (sums and products commute exactly). The divisions
+    /// run in a loop of their own over chunks of pairs, which the compiler vectorises.
     fn finish(&mut self, radius: &[f64], mass: &[f64]) {
+        const CHUNK: usize = 64;
         self.i.truncate(self.len);
         self.j.truncate(self.len);
-        for (&p, &q) in self.i.iter().zip(&self.j) {
-            let (p, q) = (p as usize, q as usize);
-            self.sum.push(radius[p] + radius[q]);
-            let (mp, mq) = (mass[p], mass[q]);
-            self.meff.push(mp * mq / (mp + mq));
+        self.sum.clear();
+        self.sum.resize(self.len, 0.0);
+        self.meff.clear();
+        self.meff.resize(self.len, 0.0);
+        let mut den = [0.0; CHUNK];
+        for (((i, j), sum), meff) in self
+            .i
+            .chunks(CHUNK)
+            .zip(self.j.chunks(CHUNK))
+            .zip(self.sum.chunks_mut(CHUNK))
+            .zip(self.meff.chunks_mut(CHUNK))
+        {
+            for ((((&p, &q), s), m), d) in
+                i.iter().zip(j).zip(sum).zip(meff.iter_mut()).zip(&mut den)
+            {
+                let (p, q) = (p as usize, q as usize);
+                *s = radius[p] + radius[q];
+                let (mp, mq) = (mass[p], mass[q]);
+                *m = mp * mq;
+                *d = mp + mq;
+            }
+            for (m, d) in meff.iter_mut().zip(&den) {
+                *m /= d;
+            }
         }
     }
 }
