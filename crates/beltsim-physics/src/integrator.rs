@@ -175,10 +175,57 @@ impl<'a> Drift<'a> {
     }
 }
 
+/// Discs per block of [`pass`]: its x loop keeps each disc's `dx^2` for the z loop in a buffer
+/// of this many values on the stack (2 kB), which stays in the L1 cache.
+const BLOCK: usize = 256;
+
+/// One axis of one block of [`pass`]: per disc, the corrector if `correct` is given (the new
+/// `r_2` target is the force times `dt^2 / (2 m)`, plus the bias where there is one), then the
+/// predictor if `reference` is given, whose new `r_0` minus the disc's reference goes to
+/// `drift` with the disc's place in the block.
+#[inline(always)]
+fn pass_axis<S: SchemeKind>(
+    r: [&mut [f64]; 6],
+    correct: Option<(&[f64], &[f64], Option<f64>)>,
+    reference: Option<&[f64]>,
+    mut drift: impl FnMut(usize, f64),
+) {
+    let [r0, r1, r2, r3, r4, r5] = r;
+    let n = r0.len();
+    let (r0, r1, r2) = (&mut r0[..n], &mut r1[..n], &mut r2[..n]);
+    let (r3, r4, r5) = (&mut r3[..n], &mut r4[..n], &mut r5[..n]);
+    let correct = correct.map(|(f, h, bias)| (&f[..n], &h[..n], bias));
+    let reference = reference.map(|x| &x[..n]);
+    for i in 0..n {
+        let mut v = [r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]];
+        if let Some((f, half_dt2_over_mass, bias)) = correct {
+            let target = f[i] * half_dt2_over_mass[i];
+            let target = match bias {
+                Some(b) => target + b,
+                None => target,
+            };
+            correct_one(S::SCHEME, &mut v, target);
+        }
+        if reference.is_some() {
+            predict_one(S::SCHEME, &mut v);
+        }
+        store::<S>([r0, r1, r2, r3, r4, r5], i, v);
+        if let Some(r) = reference {
+            drift(i, v[0] - r[i]);
+        }
+    }
+}
+
 /// One pass over both axes: per disc, the corrector if `correct` is given, then the predictor
 /// with its drift check if `predict` is given. Every caller passes them as constants, so each
 /// inlined copy keeps only its own steps. Returns whether some disc moved past the drift (or
 /// is not finite).
+///
+/// The discs go in blocks of [`BLOCK`], each block x first, then z, whose drift check adds
+/// `dz^2` to the block's `dx^2`: one loop over both axes holds a disc's twelve values and the
+/// constants of both axes at once, more than the vector registers, and waits on the long
+/// chains of additions of both; one axis at a time, more discs are in flight. Every disc gets
+/// the same operations in the same order, so the same bits.
 #[inline(always)]
 fn pass<S: SchemeKind>(
     xs: &mut Axis,
@@ -186,35 +233,42 @@ fn pass<S: SchemeKind>(
     correct: Option<Correction<'_>>,
     predict: Option<Drift<'_>>,
 ) -> bool {
-    let [x0, x1, x2, x3, x4, x5] = &mut xs.r;
-    let [z0, z1, z2, z3, z4, z5] = &mut zs.r;
-    let n = x0.len();
-    let correct = correct.map(|c| (&c.fx[..n], &c.fz[..n], &c.half_dt2_over_mass[..n], c.bias_z));
-    let predict = predict.map(|d| (&d.x_ref[..n], &d.z_ref[..n], d.max_drift_sq));
-    let (x0, x1, x2) = (&mut x0[..n], &mut x1[..n], &mut x2[..n]);
-    let (x3, x4, x5) = (&mut x3[..n], &mut x4[..n], &mut x5[..n]);
-    let (z0, z1, z2) = (&mut z0[..n], &mut z1[..n], &mut z2[..n]);
-    let (z3, z4, z5) = (&mut z3[..n], &mut z4[..n], &mut z5[..n]);
+    let n = xs.r[0].len();
+    let max_drift_sq = predict.map_or(0.0, |d| d.max_drift_sq);
     let mut moved = false;
-    for i in 0..n {
-        let mut v = [x0[i], x1[i], x2[i], x3[i], x4[i], x5[i]];
-        let mut w = [z0[i], z1[i], z2[i], z3[i], z4[i], z5[i]];
-        if let Some((fx, fz, half_dt2_over_mass, bias_z)) = correct {
-            correct_one(S::SCHEME, &mut v, fx[i] * half_dt2_over_mass[i]);
-            correct_one(S::SCHEME, &mut w, fz[i] * half_dt2_over_mass[i] + bias_z);
-        }
-        if predict.is_some() {
-            predict_one(S::SCHEME, &mut v);
-            predict_one(S::SCHEME, &mut w);
-        }
-        store::<S>([x0, x1, x2, x3, x4, x5], i, v);
-        store::<S>([z0, z1, z2, z3, z4, z5], i, w);
-        if let Some((xr, zr, max_drift_sq)) = predict {
-            let dx = v[0] - xr[i];
-            let dz = w[0] - zr[i];
+    let mut dx2 = [0.0; BLOCK];
+    let mut start = 0;
+    while start < n {
+        let end = (start + BLOCK).min(n);
+        let block = start..end;
+        let cx = correct.map(|c| {
+            (
+                &c.fx[block.clone()],
+                &c.half_dt2_over_mass[block.clone()],
+                None,
+            )
+        });
+        let cz = correct.map(|c| {
+            (
+                &c.fz[block.clone()],
+                &c.half_dt2_over_mass[block.clone()],
+                Some(c.bias_z),
+            )
+        });
+        pass_axis::<S>(
+            xs.r.each_mut().map(|a| &mut a[block.clone()]),
+            cx,
+            predict.map(|d| &d.x_ref[block.clone()]),
+            |i, dx| dx2[i] = dx * dx,
+        );
+        pass_axis::<S>(
+            zs.r.each_mut().map(|a| &mut a[block.clone()]),
+            cz,
+            predict.map(|d| &d.z_ref[block.clone()]),
             // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which checks.
-            moved |= !(dx * dx + dz * dz <= max_drift_sq);
-        }
+            |i, dz| moved |= !(dx2[i] + dz * dz <= max_drift_sq),
+        );
+        start = end;
     }
     moved
 }
