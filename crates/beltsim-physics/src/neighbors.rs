@@ -480,6 +480,27 @@ impl Search<'_> {
 }
 
 impl Found {
+    /// Make room, past the pairs found so far, for the candidate pairs of `slots` against
+    /// `others` (or, where that is `None`, of the pairs within `slots`) and `extra` more (what a
+    /// vector's whole store writes past them), and return the number of candidates.
+    #[inline(always)]
+    fn room_for(
+        &mut self,
+        slots: &std::ops::Range<usize>,
+        others: Option<&std::ops::Range<usize>>,
+        extra: usize,
+    ) -> usize {
+        let candidates = match others {
+            Some(o) => slots.len() * o.len(),
+            None => slots.len() * slots.len().saturating_sub(1) / 2,
+        };
+        let need = self.len + candidates + extra;
+        if self.i.len() < need {
+            self.grow(need);
+        }
+        candidates
+    }
+
     /// Room for at least `need` pairs: twice the room so far, within the capacity reserved at
     /// setup where that is enough (so that a growing list does not allocate).
     #[inline(never)]

@@ -13,24 +13,6 @@ use std::arch::x86_64::*;
 use super::{Found, Search};
 use crate::simd::avx2::{min_image, LANES, PACK};
 
-/// `VALID[k]`: the first `k` of four 64-bit lanes set (the mask of a masked load).
-static VALID: [[i64; 4]; 5] = [
-    [0, 0, 0, 0],
-    [-1, 0, 0, 0],
-    [-1, -1, 0, 0],
-    [-1, -1, -1, 0],
-    [-1, -1, -1, -1],
-];
-
-/// `VALID32[k]`: the first `k` of four 32-bit lanes set.
-static VALID32: [[i32; 4]; 5] = [
-    [0, 0, 0, 0],
-    [-1, 0, 0, 0],
-    [-1, -1, 0, 0],
-    [-1, -1, -1, 0],
-    [-1, -1, -1, -1],
-];
-
 impl Search<'_> {
     /// [`Self::scan`] of each slot of `slots` in AVX2 vectors, against `others` or, where that
     /// is `None`, against the slots after it in `slots` (the pairs within a cell): the same
@@ -43,15 +25,8 @@ impl Search<'_> {
         others: Option<std::ops::Range<usize>>,
         found: &mut Found,
     ) {
-        let candidates = match &others {
-            Some(o) => slots.len() * o.len(),
-            None => slots.len() * slots.len().saturating_sub(1) / 2,
-        };
         // Each vector's store writes 4 entries, whatever it keeps.
-        let need = found.len + candidates + LANES;
-        if found.i.len() < need {
-            found.grow(need);
-        }
+        found.room_for(&slots, others.as_ref(), LANES);
         let n = self.order.len();
         assert!(
             slots.end <= n
@@ -62,6 +37,8 @@ impl Search<'_> {
             "the search's slots are within its arrays"
         );
         let test = PairTest::new(self);
+        // Lane l's index, to mask the lanes `0..k` of a vector's last `k` candidates.
+        let (lane64, lane32) = (_mm256_setr_epi64x(0, 1, 2, 3), _mm_setr_epi32(0, 1, 2, 3));
         let mut len = found.len;
         let (fi, fj) = (found.i.as_mut_ptr(), found.j.as_mut_ptr());
         for a in slots.clone() {
@@ -80,8 +57,8 @@ impl Search<'_> {
                 // at most the pairs found so far plus the candidates tested so far, within the
                 // room made above.
                 unsafe {
-                    let valid = _mm256_loadu_si256(VALID[k].as_ptr().cast());
-                    let valid32 = _mm_loadu_si128(VALID32[k].as_ptr().cast());
+                    let valid = _mm256_cmpgt_epi64(_mm256_set1_epi64x(k as i64), lane64);
+                    let valid32 = _mm_cmpgt_epi32(_mm_set1_epi32(k as i32), lane32);
                     let other = (
                         _mm256_maskload_pd(self.x.as_ptr().add(b), valid),
                         _mm256_maskload_pd(self.z.as_ptr().add(b), valid),

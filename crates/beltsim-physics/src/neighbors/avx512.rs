@@ -28,15 +28,8 @@ impl Search<'_> {
         found: &mut Found,
     ) {
         use std::arch::x86_64::*;
-        let candidates = match &others {
-            Some(o) => slots.len() * o.len(),
-            None => slots.len() * slots.len().saturating_sub(1) / 2,
-        };
         // Each vector's store writes 8 entries, whatever it keeps.
-        let need = found.len + candidates + LANES;
-        if found.i.len() < need {
-            found.grow(need);
-        }
+        let candidates = found.room_for(&slots, others.as_ref(), LANES);
         let test = PairTest::new(self);
         let small = slots.len() <= LANES && others.as_ref().is_none_or(|o| o.len() <= LANES);
         if small {
