@@ -15,7 +15,7 @@
 // The only unsafe code: the FTZ/DAZ switch of `fpu`, the call of the step loop's AVX2 and
 // AVX-512 builds in `sim/step.rs` once the CPU's features are checked, and the explicit vector
 // loops (the force loop's in `forces/avx2.rs` and `forces/avx512.rs`, the list search's in
-// `neighbors/avx512.rs`: vector loads, gathers and stores, each behind a bounds check); allowed
+// `neighbors/avx2.rs` and `neighbors/avx512.rs`: vector loads, gathers and stores, each behind a bounds check); allowed
 // there alone (`forbid` could not be lifted for them).
 #![deny(unsafe_code)]
 

@@ -14,8 +14,8 @@
 //! touching pairs are compressed into a list, then evaluated eight at a time, their forces
 //! added in list order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs
 //! of two cells tested together). They too do the scalar loops' operations in their order, and
-//! the same test covers them. At the AVX2 width the force loop's pairs and belt contacts are
-//! written out too, at four lanes (`forces/avx2.rs`); its list search is the scalar one.
+//! the same test covers them. At the AVX2 width the force loop's pairs and belt contacts and the
+//! list search are written out too, at four lanes (`forces/avx2.rs`, `neighbors/avx2.rs`).
 
 use super::Simulation;
 use crate::error::{Abort, AbortKind};
