@@ -13,15 +13,16 @@ pub enum Vectors {
 }
 
 impl Vectors {
-    /// The widest this CPU runs (AVX-512 where it has AVX-512F and POPCNT, which the explicit
-    /// AVX-512 loops use too).
+    /// The widest this CPU runs (AVX-512 where it has AVX-512F and POPCNT, AVX2 where it has
+    /// AVX2 and POPCNT: the explicit loops of both widths use POPCNT too).
     pub fn detect() -> Vectors {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("popcnt") {
+            let popcnt = std::is_x86_feature_detected!("popcnt");
+            if std::is_x86_feature_detected!("avx512f") && popcnt {
                 return Vectors::Avx512;
             }
-            if std::is_x86_feature_detected!("avx2") {
+            if std::is_x86_feature_detected!("avx2") && popcnt {
                 return Vectors::Avx2;
             }
         }
