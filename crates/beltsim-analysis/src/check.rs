@@ -120,7 +120,7 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
     );
     println!(
         "stability        largest stable dt {:.6e} s (limited by '{}'), margin {:.3}; scheme limits w dt <= {:.3}, gamma dt <= {:.3}",
-        r.max_stable_dt_s, r.limiting_case, r.margin, r.scheme_max_w_dt, r.scheme_max_g_dt
+        r.max_stable_dt_s, r.limiting_case, r.margin, r.scheme_max_w_dt(), r.scheme_max_g_dt()
     );
     let i = &r.impact;
     println!(

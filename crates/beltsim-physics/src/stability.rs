@@ -7,12 +7,15 @@
 //! corrector ([`crate::integrator`]) on unit vectors, so the analysis cannot drift from the code.
 
 use std::cell::RefCell;
+use std::sync::OnceLock;
 
 use nalgebra::{DMatrix, Matrix3, Matrix5, Matrix6};
 use serde::Serialize;
 
 use crate::integrator::{correct_one, predict_one, values};
 use crate::model::{effective_mass, Model, Protocol, Scheme, TimeStep, LATTICE_PITCH};
+
+mod verdict;
 
 /// Spectral radius tolerance: a pure-damping map has an exact eigenvalue 1 (the neutral
 /// position mode), so "stable" means `rho <= 1 + RHO_TOL`.
@@ -81,6 +84,15 @@ fixed_radius!(radius3, Matrix3<f64>);
 /// Whether one step of length `dt` is linearly stable for a contact `(w, gamma)`.
 pub fn is_stable(scheme: Scheme, w: f64, gamma: f64, dt: f64) -> bool {
     let (w_dt, g_dt) = (w * dt, gamma * dt);
+    let mut m = [[0.0; 6]; 6];
+    amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[row][col] = v);
+    // The position mode of pure damping is an eigenvalue 1, deflated for the cheap test.
+    verdict::verdict(&m, values(scheme), 1.0 + RHO_TOL, w_dt == 0.0)
+        .unwrap_or_else(|| qr_is_stable(scheme, w_dt, g_dt))
+}
+
+/// [`is_stable`] by the QR iterations alone, at `(w dt, gamma dt)`.
+fn qr_is_stable(scheme: Scheme, w_dt: f64, g_dt: f64) -> bool {
     let rho = match values(scheme) {
         6 => radius6(scheme, w_dt, g_dt),
         5 => radius5(scheme, w_dt, g_dt),
@@ -93,6 +105,11 @@ pub fn is_stable(scheme: Scheme, w: f64, gamma: f64, dt: f64) -> bool {
 /// Largest `dt` such that every step in `(0, dt]` is stable for the contact `(w, gamma)`
 /// (1/s, 1/s). Returns infinity for a contact with neither spring nor damping.
 pub fn max_stable_dt(scheme: Scheme, w: f64, gamma: f64) -> f64 {
+    march_bound(w, gamma, |dt| is_stable(scheme, w, gamma, dt))
+}
+
+/// [`max_stable_dt`] with the test `stable(dt)`.
+fn march_bound(w: f64, gamma: f64, stable: impl Fn(f64) -> bool) -> f64 {
     let rate = w.max(gamma);
     if rate <= 0.0 {
         return f64::INFINITY;
@@ -104,7 +121,7 @@ pub fn max_stable_dt(scheme: Scheme, w: f64, gamma: f64) -> f64 {
     let mut hi = lo;
     while hi < limit {
         hi = lo * 1.01;
-        if !is_stable(scheme, w, gamma, hi) {
+        if !stable(hi) {
             break;
         }
         lo = hi;
@@ -114,7 +131,11 @@ pub fn max_stable_dt(scheme: Scheme, w: f64, gamma: f64) -> f64 {
     }
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if is_stable(scheme, w, gamma, mid) {
+        if mid == lo || mid == hi {
+            // Adjacent numbers: the rest of the 60 halvings would leave `lo` as it is.
+            break;
+        }
+        if stable(mid) {
             lo = mid;
         } else {
             hi = mid;
@@ -170,16 +191,40 @@ pub struct StabilityReport {
     pub shortest_contact_s: f64,
     /// `max_stable_dt_s / dt_s` (> 1 is stable).
     pub margin: f64,
-    /// Pure-oscillation bound `w dt` of the scheme (gamma = 0).
-    pub scheme_max_w_dt: f64,
-    /// Pure-damping bound `gamma dt` of the scheme (w = 0).
-    pub scheme_max_g_dt: f64,
     /// The overlap that the scene's fastest impact is expected to produce.
     pub impact: ImpactEstimate,
     /// `<d>` (m), for the messages in scene units.
     pub mean_diameter_m: f64,
     /// g (m/s^2), for the messages in scene units.
     pub gravity_m_s2: f64,
+}
+
+impl StabilityReport {
+    /// Pure-oscillation bound `w dt` of the scheme (gamma = 0; dimensionless), for the messages:
+    /// a constant of the scheme, computed on first use and kept for the process (its ray holds
+    /// the roots on the unit circle, where every point takes the QR iterations, about 3 ms).
+    pub fn scheme_max_w_dt(&self) -> f64 {
+        scheme_bound(self.scheme, 0)
+    }
+
+    /// Pure-damping bound `gamma dt` of the scheme (w = 0; dimensionless), the same way.
+    pub fn scheme_max_g_dt(&self) -> f64 {
+        scheme_bound(self.scheme, 1)
+    }
+}
+
+/// [`max_stable_dt`] of `scheme` on the unit ray along w (`axis` 0) or gamma (1), memoised.
+fn scheme_bound(scheme: Scheme, axis: usize) -> f64 {
+    static BOUNDS: [[OnceLock<f64>; 2]; 3] = [const { [const { OnceLock::new() }; 2] }; 3];
+    let row = match scheme {
+        Scheme::Gear6 => 0,
+        Scheme::Gear5 => 1,
+        Scheme::Verlet => 2,
+    };
+    *BOUNDS[row][axis].get_or_init(|| {
+        let (w, gamma) = if axis == 0 { (1.0, 0.0) } else { (0.0, 1.0) };
+        max_stable_dt(scheme, w, gamma)
+    })
 }
 
 /// Packing fraction of a settled polydisperse bed of discs (random close packing), used to
@@ -443,7 +488,7 @@ impl std::fmt::Display for Refusal {
                 c.damping_per_s.max(c.shear_per_s),
                 r.damping_coordination,
                 c.damping_per_s.max(c.shear_per_s) * r.damping_coordination * r.dt_s,
-                r.scheme_max_g_dt
+                r.scheme_max_g_dt()
             )?;
         } else if let Some(c) = case {
             write!(
@@ -455,8 +500,8 @@ impl std::fmt::Display for Refusal {
                 r.coordination,
                 c.omega0_per_s * r.coordination.sqrt() * r.dt_s,
                 c.damping_per_s.max(c.shear_per_s) * r.coordination * r.dt_s,
-                r.scheme_max_w_dt,
-                r.scheme_max_g_dt
+                r.scheme_max_w_dt(),
+                r.scheme_max_g_dt()
             )?;
         }
         write!(
@@ -549,8 +594,6 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
         limiting_case,
         shortest_contact_s,
         margin: max_dt / dt_s,
-        scheme_max_w_dt: max_stable_dt(scheme, 1.0, 0.0),
-        scheme_max_g_dt: max_stable_dt(scheme, 0.0, 1.0),
         impact: impact_estimate(model, protocol),
         mean_diameter_m: model.mean_diameter_m,
         gravity_m_s2: model.gravity_m_s2,
@@ -591,6 +634,70 @@ mod tests {
         // Velocity Verlet on an undamped oscillator is stable exactly for w dt < 2.
         let vv = max_stable_dt(Scheme::Verlet, 1.0, 0.0);
         assert!((vv - 2.0).abs() < 1e-6, "{vv}");
+    }
+
+    #[test]
+    fn cheap_verdicts_agree_with_the_qr_and_the_bounds_are_its_bits() {
+        // Every verdict of the characteristic polynomial's test equals the QR's, on a grid
+        // through and past every scheme's region, and most points get one.
+        for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+            let (mut decided, mut points) = (0, 0);
+            for a in 0..=80 {
+                for b in 0..=80 {
+                    let (w_dt, g_dt) = (0.05 * a as f64, 0.05 * b as f64);
+                    let mut m = [[0.0; 6]; 6];
+                    amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[row][col] = v);
+                    let fast = verdict::verdict(&m, values(scheme), 1.0 + RHO_TOL, w_dt == 0.0);
+                    points += 1;
+                    if let Some(v) = fast {
+                        decided += 1;
+                        assert_eq!(
+                            v,
+                            qr_is_stable(scheme, w_dt, g_dt),
+                            "{scheme:?} {w_dt} {g_dt}"
+                        );
+                    }
+                }
+            }
+            assert!(
+                decided * 10 >= points * 9,
+                "{scheme:?}: {decided} of {points}"
+            );
+            // The bounds along rays of every direction (and the axes), marched and bisected
+            // with the cheap verdicts, are those of the QR alone, to the bit.
+            for k in 0..=32 {
+                let angle = 0.5 * std::f64::consts::PI * k as f64 / 32.0;
+                let (w, gamma) = (angle.cos(), angle.sin());
+                let (w, gamma) = (if k == 32 { 0.0 } else { w }, gamma);
+                let qr = march_bound(w, gamma, |dt| qr_is_stable(scheme, w * dt, gamma * dt));
+                let fast = max_stable_dt(scheme, w, gamma);
+                assert_eq!(
+                    fast.to_bits(),
+                    qr.to_bits(),
+                    "{scheme:?} ray {k}: {fast} {qr}"
+                );
+            }
+        }
+        // And the paper scene's cases.
+        let model = Model::paper();
+        let protocol = Protocol::paper(&model);
+        let coordination = Coordination {
+            contacts: protocol.guards.coordination,
+            dashpots: protocol.guards.damping_coordination,
+        };
+        for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+            for c in contact_cases(&model, scheme, coordination) {
+                let w_eff = c.omega0_per_s * coordination.contacts.sqrt();
+                let g = coordination.contacts * c.damping_per_s.max(c.shear_per_s);
+                let qr = march_bound(w_eff, g, |dt| qr_is_stable(scheme, w_eff * dt, g * dt));
+                assert_eq!(
+                    max_stable_dt(scheme, w_eff, g).to_bits(),
+                    qr.to_bits(),
+                    "{}",
+                    c.name
+                );
+            }
+        }
     }
 
     #[test]

@@ -132,7 +132,7 @@ fn overdamped_contacts_are_bounded_by_the_dashpots_of_a_packing() {
     assert_eq!(e.kind, stability::RefusalKind::TimeStep);
     assert!(msg.contains("pure damping"), "{msg}");
     let r = &e.report;
-    let g6 = r.scheme_max_g_dt;
+    let g6 = r.scheme_max_g_dt();
     assert!(
         (r.max_stable_dt_s - g6 / (4.5 * 1e4)).abs() < 1e-9,
         "{}",
