@@ -176,8 +176,13 @@ impl<'a> Drift<'a> {
 }
 
 /// Discs per block of [`pass`]: its x loop keeps each disc's `dx^2` for the z loop in a buffer
-/// of this many values on the stack (2 kB), which stays in the L1 cache.
-const BLOCK: usize = 256;
+/// of this many values (2 kB, a [`DriftScratch`]), which stays in the L1 cache.
+pub const BLOCK: usize = 256;
+
+/// The buffer of one block's `dx^2` (m^2) in [`predict_both`] and [`correct_predict_both`]: the
+/// caller's, so that a loop of many steps sets it up once (every value is written before it
+/// is read; its contents on entry do not matter).
+pub type DriftScratch = [f64; BLOCK];
 
 /// One axis of one block of [`pass`]: per disc, the corrector if `correct` is given (the new
 /// `r_2` target is the force times `dt^2 / (2 m)`, plus the bias where there is one), then the
@@ -232,11 +237,11 @@ fn pass<S: SchemeKind>(
     zs: &mut Axis,
     correct: Option<Correction<'_>>,
     predict: Option<Drift<'_>>,
+    dx2: &mut DriftScratch,
 ) -> bool {
     let n = xs.r[0].len();
     let max_drift_sq = predict.map_or(0.0, |d| d.max_drift_sq);
     let mut moved = false;
-    let mut dx2 = [0.0; BLOCK];
     let mut start = 0;
     while start < n {
         let end = (start + BLOCK).min(n);
@@ -284,13 +289,14 @@ pub fn predict_both<S: SchemeKind>(
     x_ref: &[f64],
     z_ref: &[f64],
     max_drift_sq: f64,
+    dx2: &mut DriftScratch,
 ) -> bool {
     let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
         predict_axis::<S>(xs);
         predict_axis::<S>(zs);
         return true;
     };
-    pass::<S>(xs, zs, None, Some(drift))
+    pass::<S>(xs, zs, None, Some(drift), dx2)
 }
 
 /// Corrector over both axes in one pass: the new `r_2` target of disc i is its force (per `<m>`)
@@ -311,7 +317,8 @@ pub fn correct_both<S: SchemeKind>(
         half_dt2_over_mass,
         bias_z,
     };
-    pass::<S>(xs, zs, Some(correction), None);
+    // Without the predictor no drift is kept: the buffer is not touched.
+    pass::<S>(xs, zs, Some(correction), None, &mut [0.0; BLOCK]);
 }
 
 /// The corrector of one step and the predictor of the next over both axes in one pass (the
@@ -331,10 +338,11 @@ pub fn correct_predict_both<S: SchemeKind>(
     x_ref: &[f64],
     z_ref: &[f64],
     max_drift_sq: f64,
+    dx2: &mut DriftScratch,
 ) -> bool {
     let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
         correct_both::<S>(xs, zs, fx, fz, half_dt2_over_mass, bias_z);
-        return predict_both::<S>(xs, zs, x_ref, z_ref, max_drift_sq);
+        return predict_both::<S>(xs, zs, x_ref, z_ref, max_drift_sq, dx2);
     };
     let correction = Correction {
         fx,
@@ -342,7 +350,7 @@ pub fn correct_predict_both<S: SchemeKind>(
         half_dt2_over_mass,
         bias_z,
     };
-    pass::<S>(xs, zs, Some(correction), Some(drift))
+    pass::<S>(xs, zs, Some(correction), Some(drift), dx2)
 }
 
 /// Compile-time choice of scheme, so that each kernel variant is a separate monomorphised loop.

@@ -143,7 +143,7 @@ impl Simulation {
         block: Option<&mut Block>,
         series: &mut Series,
     ) -> Result<(), Abort> {
-        let rel = self.check()?;
+        let (rel, ke) = self.check_with_kinetic()?;
         let inv_dt = 1.0 / self.dt;
         let (_, belt_z) = self.belt_position();
         let n = self.n();
@@ -155,7 +155,6 @@ impl Simulation {
             px += self.mass[i] * vx;
         }
         let vx_mean = vx_sum / n.max(1) as f64;
-        let ke = self.kinetic_energy();
         series.time_s.push(self.time_s());
         series.vx_m_s.push(vx_mean);
         series.kinetic.push(ke);

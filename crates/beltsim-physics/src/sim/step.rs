@@ -20,7 +20,9 @@
 use super::Simulation;
 use crate::error::{Abort, AbortKind};
 use crate::fpu::FlushDenormals;
-use crate::integrator::{correct_both, correct_predict_both, predict_both, SchemeKind, Vv, G5, G6};
+use crate::integrator::{
+    correct_both, correct_predict_both, predict_both, DriftScratch, SchemeKind, Vv, BLOCK, G5, G6,
+};
 use crate::model::Scheme;
 
 pub use crate::vectors::Vectors;
@@ -112,12 +114,15 @@ impl Simulation {
         let gravity_r2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
         let overlap_limit = self.protocol.guards.max_overlap_fraction;
         let max_drift_sq = 0.25 * self.list_geometry.skin * self.list_geometry.skin;
+        // Set up once per call, not once per step (2 kB of zeros were 1% of a step at N = 200).
+        let mut dx2: DriftScratch = [0.0; BLOCK];
         let mut moved = predict_both::<S>(
             &mut self.xs,
             &mut self.zs,
             &self.list.x_ref,
             &self.list.z_ref,
             max_drift_sq,
+            &mut dx2,
         );
         for k in 0..steps {
             if moved {
@@ -161,6 +166,7 @@ impl Simulation {
                     &self.list.x_ref,
                     &self.list.z_ref,
                     max_drift_sq,
+                    &mut dx2,
                 );
             }
         }
