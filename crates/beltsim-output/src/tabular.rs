@@ -17,7 +17,7 @@ use crate::atomic::write_atomic;
 
 /// `v` in scientific notation with 9 decimals (`{:.9e}`), empty when not finite.
 pub fn sci9<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |v| format!("{v:.9e}"))
+    fmt_or_none(*v, s, |w, v| write!(w, "{v:.9e}"))
 }
 
 /// [`sci9`] of an optional number (`None` is an empty cell).
@@ -27,17 +27,17 @@ pub fn sci9_opt<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error>
 
 /// `v` in scientific notation with 3 decimals (`{:.3e}`), empty when not finite.
 pub fn sci3<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |v| format!("{v:.3e}"))
+    fmt_or_none(*v, s, |w, v| write!(w, "{v:.3e}"))
 }
 
 /// `v` with 6 decimals (`{:.6}`), empty when not finite.
 pub fn fixed6<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |v| format!("{v:.6}"))
+    fmt_or_none(*v, s, |w, v| write!(w, "{v:.6}"))
 }
 
 /// The shortest decimal text that reads back as `v` (`0.25`, `1`), empty when not finite.
 pub fn shortest<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |v| v.to_string())
+    fmt_or_none(*v, s, |w, v| write!(w, "{v}"))
 }
 
 /// [`shortest`] of an optional number (`None` is an empty cell).
@@ -54,11 +54,50 @@ pub fn finite<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     }
 }
 
-fn fmt_or_none<S: Serializer>(v: f64, s: S, f: impl Fn(f64) -> String) -> Result<S::Ok, S::Error> {
-    if v.is_finite() {
-        s.serialize_str(&f(v))
-    } else {
-        s.serialize_none()
+/// `v` as the text `f` writes, or no value when not finite. The text goes to a buffer on the
+/// stack (a series file holds tens of thousands of numbers; an allocation for each was a fifth
+/// of its writing), and to a `String` only where it does not fit (`{:.6}` of 1e300).
+fn fmt_or_none<S: Serializer>(
+    v: f64,
+    s: S,
+    f: impl Fn(&mut dyn std::fmt::Write, f64) -> std::fmt::Result,
+) -> Result<S::Ok, S::Error> {
+    if !v.is_finite() {
+        return s.serialize_none();
+    }
+    let mut cell = Cell::default();
+    if f(&mut cell, v).is_ok() {
+        if let Ok(text) = std::str::from_utf8(&cell.bytes[..cell.len]) {
+            return s.serialize_str(text);
+        }
+    }
+    let mut text = String::new();
+    f(&mut text, v).map_err(serde::ser::Error::custom)?;
+    s.serialize_str(&text)
+}
+
+/// A cell's text on the stack: [`std::fmt::Write`] into 40 bytes, an error past them.
+struct Cell {
+    bytes: [u8; 40],
+    len: usize,
+}
+
+impl Default for Cell {
+    fn default() -> Self {
+        Self {
+            bytes: [0; 40],
+            len: 0,
+        }
+    }
+}
+
+impl std::fmt::Write for Cell {
+    fn write_str(&mut self, piece: &str) -> std::fmt::Result {
+        let end = self.len + piece.len();
+        let dst = self.bytes.get_mut(self.len..end).ok_or(std::fmt::Error)?;
+        dst.copy_from_slice(piece.as_bytes());
+        self.len = end;
+        Ok(())
     }
 }
 
@@ -142,6 +181,43 @@ mod tests {
     }
 
     /// A header of its own and rows with a sequence inside: a cell per element.
+    #[derive(Default, Serialize)]
+    struct Notations {
+        #[serde(serialize_with = "sci9")]
+        a: f64,
+        #[serde(serialize_with = "sci3")]
+        b: f64,
+        #[serde(serialize_with = "fixed6")]
+        c: f64,
+        #[serde(serialize_with = "shortest")]
+        d: f64,
+    }
+
+    /// Each helper's text is `format!`'s, also where it does not fit the stack buffer (40
+    /// bytes: `{:.6}` of 1e300 is 307).
+    #[test]
+    fn every_notation_is_the_format_macros_text_short_or_long() {
+        for v in [
+            0.1,
+            -2.5e-300,
+            1.0 / 3.0,
+            6.02e23,
+            1e300,
+            -1.7976931348623157e308,
+            5e-324,
+        ] {
+            let row = Notations {
+                a: v,
+                b: v,
+                c: v,
+                d: v,
+            };
+            let text = String::from_utf8(to_csv(&[row]).expect("csv")).expect("utf8");
+            let want = format!("a,b,c,d\n{v:.9e},{v:.3e},{v:.6},{v}\n");
+            assert_eq!(text, want);
+        }
+    }
+
     #[test]
     fn rows_with_a_sequence_flatten_under_a_given_header() {
         #[derive(Serialize)]
