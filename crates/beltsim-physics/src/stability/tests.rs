@@ -1,0 +1,111 @@
+//! The stability analysis against the model notes, the QR alone and the heap matrices.
+
+use super::*;
+
+#[test]
+fn pure_damping_bounds_match_the_model_notes() {
+    // MODEL.md: one-pass Gear 6 is stable for pure damping while gamma dt < ~0.17,
+    // Gear 5 ~0.31, Verlet ~2.
+    let g6 = max_stable_dt(Scheme::Gear6, 0.0, 1.0);
+    let g5 = max_stable_dt(Scheme::Gear5, 0.0, 1.0);
+    let vv = max_stable_dt(Scheme::Verlet, 0.0, 1.0);
+    assert!((g6 - 0.17).abs() < 0.02, "gear6 {g6}");
+    assert!((g5 - 0.31).abs() < 0.03, "gear5 {g5}");
+    assert!((vv - 2.0).abs() < 0.05, "verlet {vv}");
+}
+
+#[test]
+fn verlet_oscillator_bound_is_two() {
+    // Velocity Verlet on an undamped oscillator is stable exactly for w dt < 2.
+    let vv = max_stable_dt(Scheme::Verlet, 1.0, 0.0);
+    assert!((vv - 2.0).abs() < 1e-6, "{vv}");
+}
+
+#[test]
+fn cheap_verdicts_agree_with_the_qr_and_the_bounds_are_its_bits() {
+    // Every verdict of the characteristic polynomial's test equals the QR's, on a grid
+    // through and past every scheme's region, and most points get one.
+    for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+        let (mut decided, mut points) = (0, 0);
+        for a in 0..=80 {
+            for b in 0..=80 {
+                let (w_dt, g_dt) = (0.05 * a as f64, 0.05 * b as f64);
+                let mut m = [[0.0; 6]; 6];
+                amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[row][col] = v);
+                let fast = verdict::verdict(&m, values(scheme), 1.0 + RHO_TOL, w_dt == 0.0);
+                points += 1;
+                if let Some(v) = fast {
+                    decided += 1;
+                    assert_eq!(
+                        v,
+                        qr_is_stable(scheme, w_dt, g_dt),
+                        "{scheme:?} {w_dt} {g_dt}"
+                    );
+                }
+            }
+        }
+        assert!(
+            decided * 10 >= points * 9,
+            "{scheme:?}: {decided} of {points}"
+        );
+        // The bounds along rays of every direction (and the axes), marched and bisected
+        // with the cheap verdicts, are those of the QR alone, to the bit.
+        for k in 0..=32 {
+            let angle = 0.5 * std::f64::consts::PI * k as f64 / 32.0;
+            let (w, gamma) = (angle.cos(), angle.sin());
+            let (w, gamma) = (if k == 32 { 0.0 } else { w }, gamma);
+            let qr = march_bound(w, gamma, |dt| qr_is_stable(scheme, w * dt, gamma * dt));
+            let fast = max_stable_dt(scheme, w, gamma);
+            assert_eq!(
+                fast.to_bits(),
+                qr.to_bits(),
+                "{scheme:?} ray {k}: {fast} {qr}"
+            );
+        }
+    }
+    // And the paper scene's cases.
+    let model = Model::paper();
+    let protocol = Protocol::paper(&model);
+    let coordination = Coordination {
+        contacts: protocol.guards.coordination,
+        dashpots: protocol.guards.damping_coordination,
+    };
+    for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+        for c in contact_cases(&model, scheme, coordination) {
+            let w_eff = c.omega0_per_s * coordination.contacts.sqrt();
+            let g = coordination.contacts * c.damping_per_s.max(c.shear_per_s);
+            let qr = march_bound(w_eff, g, |dt| qr_is_stable(scheme, w_eff * dt, g * dt));
+            assert_eq!(
+                max_stable_dt(scheme, w_eff, g).to_bits(),
+                qr.to_bits(),
+                "{}",
+                c.name
+            );
+        }
+    }
+}
+
+#[test]
+fn fixed_size_radius_is_the_dynamic_one_to_the_bit() {
+    // The stack matrices of `is_stable` against `spectral_radius(&amplification(..))`, on a
+    // grid through and past every scheme's region (w dt, gamma dt in [0, 4]).
+    for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+        let fixed = match values(scheme) {
+            6 => radius6,
+            5 => radius5,
+            _ => radius3,
+        };
+        for a in 0..=40 {
+            for b in 0..=40 {
+                let (w_dt, g_dt) = (0.1 * a as f64, 0.1 * b as f64);
+                let dynamic = spectral_radius(&amplification(scheme, w_dt, g_dt));
+                let stack = fixed(scheme, w_dt, g_dt);
+                assert_eq!(
+                    stack.to_bits(),
+                    dynamic.to_bits(),
+                    "{scheme:?} {w_dt} {g_dt}"
+                );
+            }
+        }
+    }
+}
