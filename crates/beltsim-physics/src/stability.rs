@@ -63,14 +63,21 @@ fn largest_modulus<'a>(eigenvalues: impl Iterator<Item = &'a nalgebra::Complex<f
     eigenvalues.map(|c| c.norm()).fold(0.0, f64::max)
 }
 
-/// [`amplification`] and [`spectral_radius`] on a matrix of the scheme's fixed size, on the
-/// stack: the same operations (nalgebra's Schur is one generic algorithm) without the heap,
-/// for the hundreds of eigenvalue problems a stability bound marches through.
+/// The entries of [`amplification`] in the leading `values(scheme)` block of a 6 x 6 array on
+/// the stack: the one matrix that both tests of a point read.
+fn amplification_array(scheme: Scheme, w_dt: f64, g_dt: f64) -> [[f64; 6]; 6] {
+    let mut m = [[0.0; 6]; 6];
+    amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[row][col] = v);
+    m
+}
+
+/// [`spectral_radius`] of the leading block of an [`amplification_array`] as a matrix of the
+/// scheme's fixed size, on the stack: the same operations (nalgebra's Schur is one generic
+/// algorithm) without the heap, for the hundreds of eigenvalue problems a bound marches through.
 macro_rules! fixed_radius {
     ($name:ident, $matrix:ty) => {
-        fn $name(scheme: Scheme, w_dt: f64, g_dt: f64) -> f64 {
-            let mut m = <$matrix>::zeros();
-            amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[(row, col)] = v);
+        fn $name(a: &[[f64; 6]; 6]) -> f64 {
+            let m = <$matrix>::from_fn(|row, col| a[row][col]);
             nalgebra::linalg::Schur::try_new(m, 1e-15, 10_000).map_or(f64::INFINITY, |s| {
                 largest_modulus(s.complex_eigenvalues().iter())
             })
@@ -81,23 +88,26 @@ fixed_radius!(radius6, Matrix6<f64>);
 fixed_radius!(radius5, Matrix5<f64>);
 fixed_radius!(radius3, Matrix3<f64>);
 
-/// Whether one step of length `dt` is linearly stable for a contact `(w, gamma)`.
+/// Whether one step of length `dt` is linearly stable for a contact `(w, gamma)`: the cheap
+/// verdict where there is one, else the QR's.
 pub fn is_stable(scheme: Scheme, w: f64, gamma: f64, dt: f64) -> bool {
     let (w_dt, g_dt) = (w * dt, gamma * dt);
-    let mut m = [[0.0; 6]; 6];
-    amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[row][col] = v);
-    // The position mode of pure damping is an eigenvalue 1, deflated for the cheap test.
-    verdict::verdict(&m, values(scheme), 1.0 + RHO_TOL, w_dt == 0.0)
-        .unwrap_or_else(|| qr_is_stable(scheme, w_dt, g_dt))
+    let m = amplification_array(scheme, w_dt, g_dt);
+    cheap_verdict(scheme, w_dt, &m).unwrap_or_else(|| qr_stable(scheme, &m))
 }
 
-/// [`is_stable`] by the QR iterations alone, at `(w dt, gamma dt)`.
-fn qr_is_stable(scheme: Scheme, w_dt: f64, g_dt: f64) -> bool {
-    let rho = match values(scheme) {
-        6 => radius6(scheme, w_dt, g_dt),
-        5 => radius5(scheme, w_dt, g_dt),
-        3 => radius3(scheme, w_dt, g_dt),
-        _ => spectral_radius(&amplification(scheme, w_dt, g_dt)),
+/// [`verdict::verdict`] of the amplification matrix `m` at `w dt = w_dt`: the position mode of
+/// pure damping (`w_dt = 0`) is an eigenvalue 1, deflated for the test.
+fn cheap_verdict(scheme: Scheme, w_dt: f64, m: &[[f64; 6]; 6]) -> Option<bool> {
+    verdict::verdict(m, values(scheme), 1.0 + RHO_TOL, w_dt == 0.0)
+}
+
+/// The QR's verdict on the amplification matrix `m`: spectral radius at most `1 + RHO_TOL`.
+fn qr_stable(scheme: Scheme, m: &[[f64; 6]; 6]) -> bool {
+    let rho = match scheme {
+        Scheme::Gear6 => radius6(m),
+        Scheme::Gear5 => radius5(m),
+        Scheme::Verlet => radius3(m),
     };
     rho <= 1.0 + RHO_TOL
 }

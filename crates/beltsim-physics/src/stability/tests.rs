@@ -2,6 +2,11 @@
 
 use super::*;
 
+/// [`is_stable`] by the QR iterations alone, at `(w dt, gamma dt)`.
+fn qr_is_stable(scheme: Scheme, w_dt: f64, g_dt: f64) -> bool {
+    qr_stable(scheme, &amplification_array(scheme, w_dt, g_dt))
+}
+
 #[test]
 fn pure_damping_bounds_match_the_model_notes() {
     // MODEL.md: one-pass Gear 6 is stable for pure damping while gamma dt < ~0.17,
@@ -30,9 +35,7 @@ fn cheap_verdicts_agree_with_the_qr_and_the_bounds_are_its_bits() {
         for a in 0..=80 {
             for b in 0..=80 {
                 let (w_dt, g_dt) = (0.05 * a as f64, 0.05 * b as f64);
-                let mut m = [[0.0; 6]; 6];
-                amplification_entries(scheme, w_dt, g_dt, |row, col, v| m[row][col] = v);
-                let fast = verdict::verdict(&m, values(scheme), 1.0 + RHO_TOL, w_dt == 0.0);
+                let fast = cheap_verdict(scheme, w_dt, &amplification_array(scheme, w_dt, g_dt));
                 points += 1;
                 if let Some(v) = fast {
                     decided += 1;
@@ -90,16 +93,16 @@ fn fixed_size_radius_is_the_dynamic_one_to_the_bit() {
     // The stack matrices of `is_stable` against `spectral_radius(&amplification(..))`, on a
     // grid through and past every scheme's region (w dt, gamma dt in [0, 4]).
     for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
-        let fixed = match values(scheme) {
-            6 => radius6,
-            5 => radius5,
-            _ => radius3,
+        let fixed = match scheme {
+            Scheme::Gear6 => radius6,
+            Scheme::Gear5 => radius5,
+            Scheme::Verlet => radius3,
         };
         for a in 0..=40 {
             for b in 0..=40 {
                 let (w_dt, g_dt) = (0.1 * a as f64, 0.1 * b as f64);
                 let dynamic = spectral_radius(&amplification(scheme, w_dt, g_dt));
-                let stack = fixed(scheme, w_dt, g_dt);
+                let stack = fixed(&amplification_array(scheme, w_dt, g_dt));
                 assert_eq!(
                     stack.to_bits(),
                     dynamic.to_bits(),

@@ -3,19 +3,19 @@
 //! A stability bound marches hundreds of points along a ray and bisects its edge, and the QR
 //! iterations of a real Schur form cost about 5 us a point. Most of the points lie far inside
 //! the region, or just past its edge, where a test of the characteristic polynomial settles
-//! the question at a tenth of the cost: the polynomial by Faddeev and LeVerrier's recurrence
+//! the question at about a sixth of the cost: the polynomial by Faddeev and LeVerrier's recurrence
 //! (n products of n x n matrices), then the Schur-Cohn test of its roots against the circle of
 //! radius `1 + RHO_TOL`. Where any of the test's reflection coefficients comes within
 //! [`MARGIN`] of modulus 1 (a root near that circle, or a polynomial the test cannot read
-//! safely), it gives no verdict and the QR decides, as it did alone. A test in the parent
-//! module checks that the bounds are the QR's to the bit.
+//! safely), it gives no verdict and the QR decides, as it did alone. A test in
+//! `stability/tests.rs` checks that the verdicts are the QR's and the bounds its bits.
 
 /// How far from modulus 1 a reflection coefficient must be for a verdict (dimensionless). The
 /// recurrence and the test round at about 1e-14 on these small matrices; a root at relative
 /// distance `d` from the circle moves the nearest coefficient by about `d`.
 const MARGIN: f64 = 1e-6;
 
-/// `Some(true)` when every eigenvalue of the `n x n` matrix `m` (`n <= 6`, row-major in the
+/// `Some(true)` when every eigenvalue of the `n x n` matrix `m` (`n` of 3, 5, 6; row-major in the
 /// leading block) lies clearly inside the circle of radius `radius`, `Some(false)` when one lies
 /// clearly outside, `None` when it is close (or the numbers are not finite).
 ///
@@ -24,7 +24,7 @@ const MARGIN: f64 = 1e-6;
 /// the polynomial is divided by `lambda - 1`, and where the remainder is not negligible there is
 /// no verdict.
 pub(super) fn verdict(m: &[[f64; 6]; 6], n: usize, radius: f64, neutral: bool) -> Option<bool> {
-    let mut c = characteristic(m, n);
+    let mut c = characteristic(m, n)?;
     let mut degree = n;
     if neutral {
         // Synthetic division by (lambda - 1): c = (lambda - 1) q + remainder.
@@ -49,13 +49,13 @@ pub(super) fn verdict(m: &[[f64; 6]; 6], n: usize, radius: f64, neutral: bool) -
 }
 
 /// Coefficients `c[0..=n]` of `det(lambda I - m) = sum c_k lambda^k` (`c[n] = 1`) of the
-/// leading `n x n` block (`n` of 3, 5 or 6; others by the general loop).
-fn characteristic(m: &[[f64; 6]; 6], n: usize) -> [f64; 7] {
+/// leading `n x n` block, for the schemes' sizes 3, 5 and 6 (`None` for any other).
+fn characteristic(m: &[[f64; 6]; 6], n: usize) -> Option<[f64; 7]> {
     match n {
-        6 => characteristic_of::<6>(m),
-        5 => characteristic_of::<5>(m),
-        3 => characteristic_of::<3>(m),
-        _ => characteristic_dyn(m, n),
+        6 => Some(characteristic_of::<6>(m)),
+        5 => Some(characteristic_of::<5>(m)),
+        3 => Some(characteristic_of::<3>(m)),
+        _ => None,
     }
 }
 
@@ -90,33 +90,6 @@ fn characteristic_of<const N: usize>(m: &[[f64; 6]; 6]) -> [f64; 7] {
         c[N - k] = -trace / k as f64;
         for (i, row) in am.iter_mut().enumerate() {
             row[i] += c[N - k];
-        }
-        mk = am;
-    }
-    c
-}
-
-/// [`characteristic_of`] for any `n <= 6`.
-fn characteristic_dyn(m: &[[f64; 6]; 6], n: usize) -> [f64; 7] {
-    let mut c = [0.0; 7];
-    c[n] = 1.0;
-    let mut mk = [[0.0; 6]; 6];
-    for (i, row) in mk.iter_mut().enumerate().take(n) {
-        row[i] = 1.0;
-    }
-    for k in 1..=n {
-        let mut am = [[0.0; 6]; 6];
-        for i in 0..n {
-            for l in 0..n {
-                for j in 0..n {
-                    am[i][j] += m[i][l] * mk[l][j];
-                }
-            }
-        }
-        let trace: f64 = (0..n).map(|i| am[i][i]).sum();
-        c[n - k] = -trace / k as f64;
-        for (i, row) in am.iter_mut().enumerate().take(n) {
-            row[i] += c[n - k];
         }
         mk = am;
     }
@@ -171,8 +144,7 @@ mod tests {
         let mut m = diagonal(&[1.0, 2.0, 3.0]);
         // An upper entry does not change the eigenvalues.
         m[0][2] = 7.0;
-        let c = characteristic(&m, 3);
-        assert_eq!(c, characteristic_dyn(&m, 3));
+        let c = characteristic(&m, 3).expect("size 3");
         for (got, want) in c.iter().zip([-6.0, 11.0, -6.0, 1.0]) {
             assert!((got - want).abs() < 1e-12, "{c:?}");
         }
