@@ -180,7 +180,6 @@ mod tests {
         assert_eq!(empty, "name,x,y,n\n");
     }
 
-    /// A header of its own and rows with a sequence inside: a cell per element.
     #[derive(Default, Serialize)]
     struct Notations {
         #[serde(serialize_with = "sci9")]
@@ -218,6 +217,7 @@ mod tests {
         }
     }
 
+    /// A header of its own and rows with a sequence inside: a cell per element.
     #[test]
     fn rows_with_a_sequence_flatten_under_a_given_header() {
         #[derive(Serialize)]
