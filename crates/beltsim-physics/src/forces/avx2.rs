@@ -2,8 +2,8 @@
 //! AVX-512 loops' scheme (`avx512.rs`) at four lanes, for CPUs without AVX-512.
 //!
 //! The pair loop makes two passes over the list. The first tests four listed pairs at a time
-//! for contact and packs the indices of the touching ones into a scratch list with a table of
-//! the sixteen lane patterns, without a branch. The second evaluates the touching pairs four at
+//! for contact, two such vectors together (see [`Pass1`]), and packs the indices of the touching
+//! ones into a scratch list with a table of the sixteen lane patterns, without a branch. The second evaluates the touching pairs four at
 //! a time, every term of the contact law per lane; the forces on both discs and the largest
 //! overlap are then added in list order, one pair after the other, as the scalar loop adds
 //! them, and the energies go to the lanes of [`LaneSums`] (vector c of the touching pairs to
@@ -142,6 +142,116 @@ pub(super) fn belt<const SHEAR: bool>(
     super::belt_scalar::<SHEAR>(t, p, belt, discs, whole..n, fx, fz);
 }
 
+/// Vectors of listed pairs that pass 1 tests together, their operations interleaved: one
+/// vector at a time, the loop waits on each vector's loads and its contact test; with two, the
+/// core works on the second while the first waits. Measured in one process, the loop of one
+/// vector and this one alternating along one trajectory (they give the same list): a shaken
+/// step at N = 200 2-4% faster, most where the core's other hardware thread is busy, a settling
+/// step 1-2%, N = 20000 the same; three or four vectors do no better than two.
+const GROUP: usize = 2;
+
+/// Pass 1's contact test: the minimum image's constants and the check of the listed discs.
+struct Pass1 {
+    width: __m256d,
+    half: __m256d,
+    neg_half: __m256d,
+    /// `i32::MIN` in each lane, and the number of discs xor it: unsigned `v < n` as
+    /// `(v ^ MIN) < (n ^ MIN)` signed.
+    flip: __m128i,
+    discs: __m128i,
+}
+
+impl Pass1 {
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn new(p: &ForceParams, n: usize) -> Self {
+        let flip = _mm_set1_epi32(i32::MIN);
+        Self {
+            width: _mm256_set1_pd(p.width),
+            half: _mm256_set1_pd(p.half_width),
+            neg_half: _mm256_set1_pd(-p.half_width),
+            flip,
+            discs: _mm_xor_si128(_mm_set1_epi32(n.min(u32::MAX as usize) as u32 as i32), flip),
+        }
+    }
+
+    /// Whether every lane of `v` is a disc index below n.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn in_range(&self, v: __m128i) -> bool {
+        let below = _mm_cmplt_epi32(_mm_xor_si128(v, self.flip), self.discs);
+        _mm_movemask_epi8(below) == 0xffff
+    }
+
+    /// Test the `G` vectors of listed pairs from `k` for contact (`!(r2 >= sum^2)`, as the
+    /// scalar loop tests it, so that a NaN separation is evaluated, and trips the guard, there
+    /// and here) and store the indices of the touching ones at `touching` of `contacts`, in
+    /// list order; returns `touching` plus their number. Each vector's store writes 4 entries,
+    /// whatever it keeps.
+    ///
+    /// Panics where a listed disc is not below n.
+    ///
+    /// # Safety
+    /// The CPU runs AVX2 (this is inlined into [`pairs`], which is compiled for it); `k + 4 G`
+    /// is at most the length of the pair arrays, and the length of `x` and `z` is n; `contacts`
+    /// has room for `touching + 4 G` entries (`touching <= k` and `contacts.len() >= k + 4 G`
+    /// will do).
+    #[inline(always)]
+    unsafe fn vectors<const G: usize>(
+        &self,
+        (x, z): (&[f64], &[f64]),
+        (pair_i, pair_j, pair_sum): (&[u32], &[u32], &[f64]),
+        k: usize,
+        contacts: &mut [u32],
+        mut touching: usize,
+    ) -> usize {
+        let at = |g: usize| k + g * LANES;
+        // Each step for every vector before the next step (loops over `G` that the compiler
+        // unrolls), so that the vectors' operations interleave.
+        // SAFETY: the caller's bounds and CPU (AVX2); the disc indices are checked below n,
+        // the length of `x` and `z`, before they are used.
+        unsafe {
+            let zero = _mm256_setzero_pd();
+            let (mut i, mut j) = ([[0usize; LANES]; G], [[0usize; LANES]; G]);
+            let (mut xi, mut xj, mut zi, mut zj) = ([zero; G], [zero; G], [zero; G], [zero; G]);
+            let (mut r2, mut keep) = ([zero; G], [0usize; G]);
+            let mut listed = true;
+            for g in 0..G {
+                let (iv, jv) = (load_u32(pair_i, at(g)), load_u32(pair_j, at(g)));
+                listed &= self.in_range(iv) & self.in_range(jv);
+                (i[g], j[g]) = (lanes_of(iv), lanes_of(jv));
+            }
+            assert!(listed, "a listed pair is out of range");
+            for g in 0..G {
+                (xi[g], xj[g]) = (pick(x, i[g]), pick(x, j[g]));
+            }
+            for g in 0..G {
+                (zi[g], zj[g]) = (pick(z, i[g]), pick(z, j[g]));
+            }
+            for g in 0..G {
+                let dx = _mm256_sub_pd(xj[g], xi[g]);
+                let dx = min_image(dx, self.width, self.half, self.neg_half);
+                let dz = _mm256_sub_pd(zj[g], zi[g]);
+                r2[g] = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
+            }
+            for g in 0..G {
+                let sum = _mm256_loadu_pd(pair_sum.as_ptr().add(at(g)));
+                let sum2 = _mm256_mul_pd(sum, sum);
+                keep[g] = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NGE_UQ>(r2[g], sum2)) as usize;
+            }
+            for g in 0..G {
+                let kept = _mm_add_epi32(
+                    _mm_set1_epi32(at(g) as i32),
+                    _mm_loadu_si128(PACK[keep[g]].as_ptr().cast()),
+                );
+                _mm_storeu_si128(contacts.as_mut_ptr().add(touching).cast(), kept);
+                touching += keep[g].count_ones() as usize;
+            }
+        }
+        touching
+    }
+}
+
 /// The pair loop: adds every touching pair's forces to `fx`, `fz` and its terms to `t`, as the
 /// scalar loop of [`super::evaluate`] does, to the bit. `contacts` is scratch of at least
 /// `pair_i.len() + WIDE_EXTRA` entries.
@@ -164,38 +274,25 @@ pub(super) fn pairs<const SHEAR: bool>(
 ) {
     let pair_arrays = (pair_i, pair_j, pair_sum, pair_meff);
     let (pairs, n) = super::pairs_checked(kin, inv_diameter, pair_arrays, contacts, fx, fz);
-    // Unsigned `v < n` as `(v ^ MIN) < (n ^ MIN)` signed.
-    let flip = _mm_set1_epi32(i32::MIN);
-    let discs = _mm_xor_si128(_mm_set1_epi32(n.min(u32::MAX as usize) as u32 as i32), flip);
-    let in_range =
-        |v: __m128i| _mm_movemask_epi8(_mm_cmplt_epi32(_mm_xor_si128(v, flip), discs)) == 0xffff;
     let xz = (kin.x, kin.z);
+    let test = Pass1::new(p, n);
 
-    // Pass 1: the touching pairs' indices, in list order. `!(r2 >= sum^2)`, as the scalar loop
-    // tests it, so that a NaN separation is evaluated (and trips the guard) there and here.
+    // Pass 1: the touching pairs' indices, in list order, `GROUP` vectors at a time, then one at
+    // a time, then the last pairs by the scalar test.
     let whole = pairs - pairs % LANES;
+    let grouped = pairs - pairs % (GROUP * LANES);
     let mut touching = 0usize;
     let mut k = 0;
+    // SAFETY (both loops): the vectors read `k..k + 4 G <= pairs`, in bounds of the pair arrays;
+    // `contacts` has room for `pairs + WIDE_EXTRA` entries and `touching <= k`.
+    while k < grouped {
+        touching =
+            unsafe { test.vectors::<GROUP>(xz, (pair_i, pair_j, pair_sum), k, contacts, touching) };
+        k += GROUP * LANES;
+    }
     while k < whole {
-        // SAFETY: the lanes read `k..k + 4`, in bounds of the pair arrays; their disc indices
-        // are checked against n before they are used. `contacts` has room for
-        // `pairs + WIDE_EXTRA` entries (at least 4 more than the list) and `touching <= k`, so
-        // the 4 entries stored fit.
-        unsafe {
-            let (i, j) = (load_u32(pair_i, k), load_u32(pair_j, k));
-            assert!(in_range(i) && in_range(j), "a listed pair is out of range");
-            let (i, j) = (lanes_of(i), lanes_of(j));
-            let (_, _, r2) = separation(p, xz, i, j);
-            let sum = _mm256_loadu_pd(pair_sum.as_ptr().add(k));
-            let keep = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NGE_UQ>(r2, _mm256_mul_pd(sum, sum)))
-                as usize;
-            let kept = _mm_add_epi32(
-                _mm_set1_epi32(k as i32),
-                _mm_loadu_si128(PACK[keep].as_ptr().cast()),
-            );
-            _mm_storeu_si128(contacts.as_mut_ptr().add(touching).cast(), kept);
-            touching += keep.count_ones() as usize;
-        }
+        touching =
+            unsafe { test.vectors::<1>(xz, (pair_i, pair_j, pair_sum), k, contacts, touching) };
         k += LANES;
     }
     for k in whole..pairs {
