@@ -3,8 +3,9 @@
 //!
 //! A slot's candidates in one cell are tested four at a time: a cell holds a few discs, so most
 //! of a slot's candidates in a cell fill one vector, read by masked loads, with no loop over
-//! the candidates whose trip count the branch predictor would miss. The kept lanes are packed
-//! to the front with the table of the sixteen lane patterns and stored whole.
+//! the candidates whose trip count the branch predictor would miss. Against a cell of at most
+//! four discs, two slots are tested together. The kept lanes are packed to the front with the
+//! table of the sixteen lane patterns and stored whole.
 
 #![allow(unsafe_code)]
 
@@ -41,14 +42,58 @@ impl Search<'_> {
         let (lane64, lane32) = (_mm256_setr_epi64x(0, 1, 2, 3), _mm_setr_epi32(0, 1, 2, 3));
         let mut len = found.len;
         let (fi, fj) = (found.i.as_mut_ptr(), found.j.as_mut_ptr());
-        for a in slots.clone() {
-            let bs = others.clone().unwrap_or(a + 1..slots.end);
-            let one = (
+        let slot = |a: usize| {
+            (
                 _mm256_set1_pd(self.x[a]),
                 _mm256_set1_pd(self.z[a]),
                 _mm256_set1_pd(self.r[a]),
                 _mm_set1_epi32(self.order[a] as i32),
-            );
+            )
+        };
+        // Against another cell of at most four discs (the usual case): its discs are read
+        // once, and two slots are tested against them together, their operations interleaved
+        // (the core works on the second while the first's test completes); their pairs are
+        // written in slot order, as one slot after the other writes them.
+        if others.as_ref().is_some_and(|bs| bs.is_empty()) {
+            return;
+        }
+        if let Some(bs) = others.as_ref().filter(|bs| bs.len() <= LANES) {
+            let (b, k) = (bs.start, bs.len());
+            // SAFETY: the masks' `k` lanes read `b..b + k`, within `bs` and so within the four
+            // arrays (asserted above); the kept lanes' masks `m1`, `m2` are of 4 lanes, below
+            // 16; each store writes 4 entries at `len`, which is at most the pairs found so far
+            // plus the candidates tested so far, within the room made above.
+            unsafe {
+                let valid = _mm256_cmpgt_epi64(_mm256_set1_epi64x(k as i64), lane64);
+                let valid32 = _mm_cmpgt_epi32(_mm_set1_epi32(k as i32), lane32);
+                let other = (
+                    _mm256_maskload_pd(self.x.as_ptr().add(b), valid),
+                    _mm256_maskload_pd(self.z.as_ptr().add(b), valid),
+                    _mm256_maskload_pd(self.r.as_ptr().add(b), valid),
+                    _mm_maskload_epi32(self.order.as_ptr().add(b).cast(), valid32),
+                );
+                let valid = _mm256_castsi256_pd(valid);
+                let mut a = slots.start;
+                while a + 2 <= slots.end {
+                    let (first, second) = (slot(a), slot(a + 1));
+                    let (m1, m2) = (
+                        test.keep(first, other, valid),
+                        test.keep(second, other, valid),
+                    );
+                    len = test.store(m1, first.3, other.3, (fi, fj), len);
+                    len = test.store(m2, second.3, other.3, (fi, fj), len);
+                    a += 2;
+                }
+                if a < slots.end {
+                    len = test.emit(slot(a), other, valid, (fi, fj), len);
+                }
+            }
+            found.len = len;
+            return;
+        }
+        for a in slots.clone() {
+            let bs = others.clone().unwrap_or(a + 1..slots.end);
+            let one = slot(a);
             let mut b = bs.start;
             while b < bs.end {
                 let k = (bs.end - b).min(LANES);
@@ -132,13 +177,42 @@ impl PairTest {
         (i, j): (*mut u32, *mut u32),
         at: usize,
     ) -> usize {
-        let ((xa, za, ra, ia), (xb, zb, rb, ib)) = (a, b);
+        let m = self.keep(a, b, valid);
+        // SAFETY: a mask of 4 lanes is below 16; the caller's room.
+        unsafe { self.store(m, a.3, b.3, (i, j), at) }
+    }
+
+    /// The lanes of `valid` whose pair `(a, b)` is closer than `r_a + r_b + skin`, as a mask
+    /// (bit l for lane l): lane by lane the scalar [`Search::scan`]'s `min_image`,
+    /// `(r_a + r_b) + skin` and `dx^2 + dz^2 < c^2`.
+    #[inline]
+    #[target_feature(enable = "avx2,popcnt")]
+    fn keep(&self, a: Candidates, b: Candidates, valid: __m256d) -> usize {
+        let ((xa, za, ra, _), (xb, zb, rb, _)) = (a, b);
         let dx = min_image(_mm256_sub_pd(xb, xa), self.width, self.half, self.neg_half);
         let dz = _mm256_sub_pd(zb, za);
         let c = _mm256_add_pd(_mm256_add_pd(ra, rb), self.skin);
         let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
         let keep = _mm256_and_pd(valid, _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(c, c)));
-        let m = _mm256_movemask_pd(keep) as usize;
+        _mm256_movemask_pd(keep) as usize
+    }
+
+    /// Write the pairs of the lanes of mask `m` (below 16) at `at` of the pair arrays `(i, j)`,
+    /// in lane order, as `(min, max)` of the disc indices `ia`, `ib`, and return `at` plus
+    /// their number.
+    ///
+    /// # Safety
+    /// `m < 16`; both arrays have room for 4 entries from `at`.
+    #[inline]
+    #[target_feature(enable = "avx2,popcnt")]
+    unsafe fn store(
+        &self,
+        m: usize,
+        ia: __m128i,
+        ib: __m128i,
+        (i, j): (*mut u32, *mut u32),
+        at: usize,
+    ) -> usize {
         // SAFETY: `m` < 16; 4 entries from `at`, within the caller's room.
         unsafe {
             let pack = _mm_loadu_si128(PACK.get_unchecked(m).as_ptr().cast());
