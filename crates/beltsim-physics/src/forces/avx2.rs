@@ -2,9 +2,10 @@
 //! AVX-512 loops' scheme (`avx512.rs`) at four lanes, for CPUs without AVX-512.
 //!
 //! The pair loop makes two passes over the list. The first tests four listed pairs at a time
-//! for contact, two such vectors together (see [`Pass1`]), and packs the indices of the touching
-//! ones into a scratch list with a table of the sixteen lane patterns, without a branch. The second evaluates the touching pairs four at
-//! a time, every term of the contact law per lane; the forces on both discs and the largest
+//! for contact, two such vectors together (see [`Pass1`]), and packs the indices of the
+//! touching ones into a scratch list with a table of the sixteen lane patterns, without a
+//! branch. The second evaluates the touching pairs four at a time, every term of the contact
+//! law per lane; the forces on both discs and the largest
 //! overlap are then added in list order, one pair after the other, as the scalar loop adds
 //! them, and the energies go to the lanes of [`LaneSums`] (vector c of the touching pairs to
 //! lanes 4 (c mod 2) ..), as the scalar loop's do. The last pairs that do not fill a vector
@@ -73,30 +74,57 @@ fn lanes_of(v: __m128i) -> Lanes4 {
     ]
 }
 
-/// Separation `(dx, dz)` (m, x by minimum image) of the pairs `(i, j)`, and `dx^2 + dz^2`
-/// (m^2).
-///
-/// # Safety
-/// Every index is in bounds of `x` and `z`.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn separation(
-    p: &ForceParams,
-    (x, z): (&[f64], &[f64]),
-    i: Lanes4,
-    j: Lanes4,
-) -> (__m256d, __m256d, __m256d) {
-    // SAFETY: the caller's bounds.
-    let (xi, xj, zi, zj) = unsafe { (pick(x, i), pick(x, j), pick(z, i), pick(z, j)) };
-    let dx = min_image(
-        _mm256_sub_pd(xj, xi),
-        _mm256_set1_pd(p.width),
-        _mm256_set1_pd(p.half_width),
-        _mm256_set1_pd(-p.half_width),
-    );
-    let dz = _mm256_sub_pd(zj, zi);
-    let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
-    (dx, dz, r2)
+/// The minimum image's constants of the pair loop, broadcast once: the periodic width L and
+/// `+-L/2` (m).
+#[derive(Clone, Copy)]
+struct Image {
+    width: __m256d,
+    half: __m256d,
+    neg_half: __m256d,
+}
+
+impl Image {
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn new(p: &ForceParams) -> Self {
+        Self {
+            width: _mm256_set1_pd(p.width),
+            half: _mm256_set1_pd(p.half_width),
+            neg_half: _mm256_set1_pd(-p.half_width),
+        }
+    }
+
+    /// Separation `(dx, dz)` (m, x by minimum image) from disc i at `(xi, zi)` to disc j at
+    /// `(xj, zj)`, and `dx^2 + dz^2` (m^2), lane by lane.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn separation(
+        &self,
+        (xi, xj): (__m256d, __m256d),
+        (zi, zj): (__m256d, __m256d),
+    ) -> (__m256d, __m256d, __m256d) {
+        let dx = min_image(_mm256_sub_pd(xj, xi), self.width, self.half, self.neg_half);
+        let dz = _mm256_sub_pd(zj, zi);
+        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
+        (dx, dz, r2)
+    }
+
+    /// [`Self::separation`] of the pairs `(i, j)` of discs at `(x, z)`.
+    ///
+    /// # Safety
+    /// Every index is in bounds of `x` and `z`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn of(
+        &self,
+        (x, z): (&[f64], &[f64]),
+        i: Lanes4,
+        j: Lanes4,
+    ) -> (__m256d, __m256d, __m256d) {
+        // SAFETY: the caller's bounds.
+        let (xi, xj, zi, zj) = unsafe { (pick(x, i), pick(x, j), pick(z, i), pick(z, j)) };
+        self.separation((xi, xj), (zi, zj))
+    }
 }
 
 /// The belt loop: sets `fx`, `fz` to the belt's force on each disc (0 off the belt) and adds
@@ -150,11 +178,9 @@ pub(super) fn belt<const SHEAR: bool>(
 /// step 1-2%, N = 20000 the same; three or four vectors do no better than two.
 const GROUP: usize = 2;
 
-/// Pass 1's contact test: the minimum image's constants and the check of the listed discs.
+/// Pass 1's contact test: the minimum image and the check of the listed discs.
 struct Pass1 {
-    width: __m256d,
-    half: __m256d,
-    neg_half: __m256d,
+    image: Image,
     /// `i32::MIN` in each lane, and the number of discs xor it: unsigned `v < n` as
     /// `(v ^ MIN) < (n ^ MIN)` signed.
     flip: __m128i,
@@ -167,9 +193,7 @@ impl Pass1 {
     fn new(p: &ForceParams, n: usize) -> Self {
         let flip = _mm_set1_epi32(i32::MIN);
         Self {
-            width: _mm256_set1_pd(p.width),
-            half: _mm256_set1_pd(p.half_width),
-            neg_half: _mm256_set1_pd(-p.half_width),
+            image: Image::new(p),
             flip,
             discs: _mm_xor_si128(_mm_set1_epi32(n.min(u32::MAX as usize) as u32 as i32), flip),
         }
@@ -229,10 +253,7 @@ impl Pass1 {
                 (zi[g], zj[g]) = (pick(z, i[g]), pick(z, j[g]));
             }
             for g in 0..G {
-                let dx = _mm256_sub_pd(xj[g], xi[g]);
-                let dx = min_image(dx, self.width, self.half, self.neg_half);
-                let dz = _mm256_sub_pd(zj[g], zi[g]);
-                r2[g] = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dz, dz));
+                (_, _, r2[g]) = self.image.separation((xi[g], xj[g]), (zi[g], zj[g]));
             }
             for g in 0..G {
                 let sum = _mm256_loadu_pd(pair_sum.as_ptr().add(at(g)));
@@ -332,7 +353,7 @@ pub(super) fn pairs<const SHEAR: bool>(
             let (vxi, vxj) = (pick(kin.vx, i), pick(kin.vx, j));
             let (vzi, vzj) = (pick(kin.vz, i), pick(kin.vz, j));
             let (idi, idj) = (pick(inv_diameter, i), pick(inv_diameter, j));
-            let (dx, dz, r2) = separation(p, xz, i, j);
+            let (dx, dz, r2) = test.image.of(xz, i, j);
             let r = _mm256_sqrt_pd(r2);
             let inv_r = _mm256_div_pd(one, r);
             let nx = _mm256_mul_pd(dx, inv_r);
