@@ -26,6 +26,9 @@ impl Search<'_> {
         others: Option<std::ops::Range<usize>>,
         found: &mut Found,
     ) {
+        if others.as_ref().is_some_and(|bs| bs.is_empty()) {
+            return;
+        }
         // Each vector's store writes 4 entries, whatever it keeps.
         found.room_for(&slots, others.as_ref(), LANES);
         let n = self.order.len();
@@ -38,8 +41,6 @@ impl Search<'_> {
             "the search's slots are within its arrays"
         );
         let test = PairTest::new(self);
-        // Lane l's index, to mask the lanes `0..k` of a vector's last `k` candidates.
-        let (lane64, lane32) = (_mm256_setr_epi64x(0, 1, 2, 3), _mm_setr_epi32(0, 1, 2, 3));
         let mut len = found.len;
         let (fi, fj) = (found.i.as_mut_ptr(), found.j.as_mut_ptr());
         let slot = |a: usize| {
@@ -54,9 +55,6 @@ impl Search<'_> {
         // once, and two slots are tested against them together, their operations interleaved
         // (the core works on the second while the first's test completes); their pairs are
         // written in slot order, as one slot after the other writes them.
-        if others.as_ref().is_some_and(|bs| bs.is_empty()) {
-            return;
-        }
         if let Some(bs) = others.as_ref().filter(|bs| bs.len() <= LANES) {
             let (b, k) = (bs.start, bs.len());
             // SAFETY: the masks' `k` lanes read `b..b + k`, within `bs` and so within the four
@@ -64,15 +62,7 @@ impl Search<'_> {
             // 16; each store writes 4 entries at `len`, which is at most the pairs found so far
             // plus the candidates tested so far, within the room made above.
             unsafe {
-                let valid = _mm256_cmpgt_epi64(_mm256_set1_epi64x(k as i64), lane64);
-                let valid32 = _mm_cmpgt_epi32(_mm_set1_epi32(k as i32), lane32);
-                let other = (
-                    _mm256_maskload_pd(self.x.as_ptr().add(b), valid),
-                    _mm256_maskload_pd(self.z.as_ptr().add(b), valid),
-                    _mm256_maskload_pd(self.r.as_ptr().add(b), valid),
-                    _mm_maskload_epi32(self.order.as_ptr().add(b).cast(), valid32),
-                );
-                let valid = _mm256_castsi256_pd(valid);
+                let (other, valid) = self.candidates(b, k);
                 let mut a = slots.start;
                 while a + 2 <= slots.end {
                     let (first, second) = (slot(a), slot(a + 1));
@@ -102,20 +92,36 @@ impl Search<'_> {
                 // at most the pairs found so far plus the candidates tested so far, within the
                 // room made above.
                 unsafe {
-                    let valid = _mm256_cmpgt_epi64(_mm256_set1_epi64x(k as i64), lane64);
-                    let valid32 = _mm_cmpgt_epi32(_mm_set1_epi32(k as i32), lane32);
-                    let other = (
-                        _mm256_maskload_pd(self.x.as_ptr().add(b), valid),
-                        _mm256_maskload_pd(self.z.as_ptr().add(b), valid),
-                        _mm256_maskload_pd(self.r.as_ptr().add(b), valid),
-                        _mm_maskload_epi32(self.order.as_ptr().add(b).cast(), valid32),
-                    );
-                    len = test.emit(one, other, _mm256_castsi256_pd(valid), (fi, fj), len);
+                    let (other, valid) = self.candidates(b, k);
+                    len = test.emit(one, other, valid, (fi, fj), len);
                 }
                 b += LANES;
             }
         }
         found.len = len;
+    }
+
+    /// The `k <= 4` candidates at slots `b..b + k`, in lanes `0..k` (the others zero), and
+    /// those lanes as a mask.
+    ///
+    /// # Safety
+    /// `b + k` is within the four arrays.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn candidates(&self, b: usize, k: usize) -> (Candidates, __m256d) {
+        let valid =
+            _mm256_cmpgt_epi64(_mm256_set1_epi64x(k as i64), _mm256_setr_epi64x(0, 1, 2, 3));
+        let valid32 = _mm_cmpgt_epi32(_mm_set1_epi32(k as i32), _mm_setr_epi32(0, 1, 2, 3));
+        // SAFETY: the masked loads read the lanes `0..k`, within the arrays (the caller's).
+        let other = unsafe {
+            (
+                _mm256_maskload_pd(self.x.as_ptr().add(b), valid),
+                _mm256_maskload_pd(self.z.as_ptr().add(b), valid),
+                _mm256_maskload_pd(self.r.as_ptr().add(b), valid),
+                _mm_maskload_epi32(self.order.as_ptr().add(b).cast(), valid32),
+            )
+        };
+        (other, _mm256_castsi256_pd(valid))
     }
 
     /// The search in AVX2 vectors: [`Self::cells`] on a grid of `rows` rows, else
