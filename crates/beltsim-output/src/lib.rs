@@ -26,6 +26,7 @@ pub mod recorder;
 pub mod report;
 pub mod results;
 pub mod run_metrics;
+pub mod sci;
 pub mod study_log;
 pub mod summary;
 pub mod table;

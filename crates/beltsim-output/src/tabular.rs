@@ -14,10 +14,12 @@ use anyhow::{Context, Result};
 use serde::{Serialize, Serializer};
 
 use crate::atomic::write_atomic;
+use crate::sci::write_sci;
 
-/// `v` in scientific notation with 9 decimals (`{:.9e}`), empty when not finite.
+/// `v` in scientific notation with 9 decimals (the text of `{:.9e}`, [`write_sci`]), empty when
+/// not finite.
 pub fn sci9<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |w, v| write!(w, "{v:.9e}"))
+    fmt_or_none(*v, s, |w, v| write_sci(w, v, 9))
 }
 
 /// [`sci9`] of an optional number (`None` is an empty cell).
@@ -25,9 +27,9 @@ pub fn sci9_opt<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error>
     sci9(&v.unwrap_or(f64::NAN), s)
 }
 
-/// `v` in scientific notation with 3 decimals (`{:.3e}`), empty when not finite.
+/// `v` in scientific notation with 3 decimals (the text of `{:.3e}`), empty when not finite.
 pub fn sci3<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |w, v| write!(w, "{v:.3e}"))
+    fmt_or_none(*v, s, |w, v| write_sci(w, v, 3))
 }
 
 /// `v` with 6 decimals (`{:.6}`), empty when not finite.

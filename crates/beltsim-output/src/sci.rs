@@ -1,0 +1,223 @@
+//! Scientific notation with a fixed number of decimals, the text of `format!("{v:.9e}")`, at
+//! a fraction of its cost: a series file holds tens of thousands of numbers, and the standard
+//! formatter's exact mode (about 220 ns a number here) was most of a short run's writing.
+//!
+//! The digits come from one division in floating point: `q`, the nearest integer to
+//! `|v| / 10^(e - decimals)` with `e` the power of ten of `v`'s first digit, is the
+//! `decimals + 1` digits of the text. The power of ten is the f64 nearest to it (a table read
+//! from decimal text), so the quotient is within 2 units in its last place of the exact one,
+//! less than 4e-6 for a quotient below 2^34 (`decimals` up to 9). Where the quotient's fraction
+//! is farther than 1e-3 from one half, and the quotient farther than 1e-3 from the ends of its
+//! range, its nearest integer is the exact value's, which is what the standard formatter
+//! writes. Otherwise (one number in about five hundred), for zero, non-finite numbers and those
+//! below about 1e-290 (whose power of ten would be subnormal, and less precise), and for more
+//! than 9 decimals, the standard formatter writes the text. The test compares the two texts on
+//! about two million numbers of every kind, ties and their neighbours among them.
+
+use std::fmt::{self, Write};
+use std::sync::OnceLock;
+
+/// The most decimals [`write_sci`] rounds itself (the quotient stays below 2^34); more go to
+/// the standard formatter.
+const MAX_DECIMALS: usize = 9;
+
+/// 10^k for k = 0..=10, exact in f64.
+const EXACT_POW10: [f64; MAX_DECIMALS + 2] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
+
+/// How close (in units of the last digit) the quotient may come to a tie or to its range's
+/// ends before the standard formatter decides: far above the quotient's error (4e-6).
+const MARGIN: f64 = 1e-3;
+
+/// Powers of ten whose quotients stay exact to the bound above: 10^k for |k| <= `POWERS`, so
+/// that every power is a normal f64 (a subnormal one would be less precise).
+const POWERS: i32 = 300;
+
+/// The f64 nearest to 10^k, from the decimal text `1e{k}` (a table made on first use), or
+/// `None` where |k| > `POWERS`.
+fn pow10(k: i32) -> Option<f64> {
+    static TABLE: OnceLock<Vec<f64>> = OnceLock::new();
+    let table = TABLE.get_or_init(|| {
+        (-POWERS..=POWERS)
+            .map(|k| format!("1e{k}").parse().unwrap_or(f64::NAN))
+            .collect()
+    });
+    let at = usize::try_from(k.checked_add(POWERS)?).ok()?;
+    table.get(at).copied().filter(|p| p.is_normal())
+}
+
+/// Write `v` as `format!("{v:.decimals$e}")` does (`-1.234567890e-3`, `2.500e0`).
+pub fn write_sci(w: &mut dyn Write, v: f64, decimals: usize) -> fmt::Result {
+    let Some((q, exponent)) = digits(v, decimals) else {
+        return write!(w, "{v:.decimals$e}");
+    };
+    // The text in one piece: sign, digits, point, "e", the exponent (at most 3 digits).
+    let mut text = [0u8; MAX_DECIMALS + 10];
+    let mut len = 0;
+    let mut put = |b: u8| {
+        text[len] = b;
+        len += 1;
+    };
+    if v < 0.0 {
+        put(b'-');
+    }
+    // The digits, last first (a division by the constant 10 is a multiplication).
+    let mut figures = [0u8; MAX_DECIMALS + 1];
+    let mut rest = q;
+    for f in figures[..=decimals].iter_mut().rev() {
+        *f = b'0' + (rest % 10) as u8;
+        rest /= 10;
+    }
+    put(figures[0]);
+    if decimals > 0 {
+        put(b'.');
+        for &f in &figures[1..=decimals] {
+            put(f);
+        }
+    }
+    put(b'e');
+    if exponent < 0 {
+        put(b'-');
+    }
+    let e = exponent.unsigned_abs();
+    for (place, shown) in [(100, e >= 100), (10, e >= 10), (1, true)] {
+        if shown {
+            put(b'0' + (e / place % 10) as u8);
+        }
+    }
+    // Only ASCII digits and signs were put.
+    w.write_str(std::str::from_utf8(&text[..len]).map_err(|_| fmt::Error)?)
+}
+
+/// The `decimals + 1` digits of `|v|` rounded, as an integer in `[10^decimals, 10^(decimals +
+/// 1))`, and the power of ten of the first; `None` where the standard formatter decides (see
+/// the module).
+fn digits(v: f64, decimals: usize) -> Option<(u64, i32)> {
+    if !v.is_normal() || decimals > MAX_DECIMALS {
+        return None;
+    }
+    let a = v.abs();
+    let d = decimals as i32;
+    let low = EXACT_POW10[decimals];
+    let high = EXACT_POW10[decimals + 1];
+    // The first digit's power from the binary exponent: v = 1.f 2^b, so log10 v lies in
+    // [b log10 2, (b + 1) log10 2), and the power is floor(b log10 2) or one above
+    // (78913 / 2^18 is log10 2 to 3e-6; an estimate one off is corrected below).
+    let b = ((a.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    let mut e = (b * 78913) >> 18;
+    for _ in 0..3 {
+        let scaled = a / pow10(e - d)?;
+        // Near a tie, or near where the rounding moves to the next power: not decided here.
+        let near = |edge: f64| (scaled - edge).abs() < MARGIN;
+        // The quotient is positive and below 2^34: truncation is its floor.
+        if near(low - 0.5) || near(high - 0.5) || near((scaled as u64) as f64 + 0.5) {
+            return None;
+        }
+        if scaled < low - 0.5 {
+            e -= 1;
+            continue;
+        }
+        if scaled > high - 0.5 {
+            e += 1;
+            continue;
+        }
+        // Not near a tie: the floor of `scaled + 0.5` is its nearest integer.
+        return Some(((scaled + 0.5) as u64, e));
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fast(v: f64, decimals: usize) -> String {
+        let mut s = String::new();
+        write_sci(&mut s, v, decimals).expect("write to a String");
+        s
+    }
+
+    fn check(v: f64) {
+        for decimals in [9, 3, 0, 10] {
+            assert_eq!(
+                fast(v, decimals),
+                format!("{v:.decimals$e}"),
+                "{v:e} ({:#018x}) at {decimals} decimals",
+                v.to_bits()
+            );
+        }
+    }
+
+    /// The text is the standard formatter's for every kind of number: random bit patterns
+    /// (all magnitudes, subnormals, both signs), numbers of few digits, powers of ten and their
+    /// neighbours (carries into the next power), exact ties of the rounding and the numbers
+    /// next to them, and the extremes.
+    #[test]
+    fn every_number_gets_the_standard_formatters_text() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..300_000 {
+            let v = f64::from_bits(next());
+            if v.is_finite() {
+                check(v);
+            }
+        }
+        for _ in 0..100_000 {
+            // Uniform in [-1, 1) times a power of ten, and a few-digit decimal.
+            let u = (next() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+            let p = (next() % 40) as i32 - 20;
+            check(u * 10f64.powi(p));
+            check((next() % 100_000) as f64 * 10f64.powi(p));
+        }
+        for p in -300..=300 {
+            let t = 10f64.powi(p);
+            for v in [t, t.next_up(), t.next_down(), 9.9999999995 * t, 9.9995 * t] {
+                check(v);
+                check(-v);
+            }
+        }
+        // Exact ties: integers with 11 (or 5, for 3 decimals) digits ending in 5, scaled by
+        // powers of two, and their neighbours.
+        for k in 0..2000u64 {
+            for base in [10_000_000_000 + 10 * k + 5, 10_000 + 10 * (k % 9000) + 5] {
+                for shift in [-40, -3, 0, 7, 30] {
+                    let v = base as f64 * 2f64.powi(shift);
+                    for w in [v, v.next_up(), v.next_down()] {
+                        check(w);
+                    }
+                }
+            }
+        }
+        // The doubles nearest to decimal ties (not ties themselves: within a unit in the last
+        // place of one, where the quotient's own error matters) and their neighbours.
+        for _ in 0..100_000 {
+            let p = (next() % 560) as i32 - 280;
+            for digits in [1_000_000_000 + next() % 9_000_000_000, 1000 + next() % 9000] {
+                let v: f64 = format!("{digits}5e{p}").parse().expect("a decimal");
+                for w in [v, v.next_up(), v.next_down()] {
+                    check(w);
+                }
+            }
+        }
+        for v in [
+            0.0,
+            -0.0,
+            0.1,
+            0.25,
+            1.0 / 3.0,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE.next_up(),
+            5e-324,
+            f64::EPSILON,
+        ] {
+            check(v);
+        }
+    }
+}
