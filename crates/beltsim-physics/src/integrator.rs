@@ -5,9 +5,15 @@
 //! a force evaluation at the predicted positions and velocities (`v = r_1 / dt`), and a
 //! `correct` pass fed with the new `r_2` target `a dt^2 / 2`. The per-element functions below
 //! are the single source of truth: the array loops of the kernel and the linear stability
-//! analysis of [`crate::stability`] both call them.
+//! analysis of [`crate::stability`] both call them. The one loop written out in explicit
+//! vectors (Gear 6 at AVX2, `integrator/avx2.rs`) does their operations in their order, and
+//! the test of every vector width compares its bits with theirs.
 
 use crate::model::Scheme;
+use crate::vectors::Vectors;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 
 /// Gear 6-value corrector coefficients for second-order equations with velocity-dependent
 /// forces (Allen & Tildesley, table E.1).
@@ -175,8 +181,9 @@ impl<'a> Drift<'a> {
     }
 }
 
-/// Discs per block of [`pass`]: its x loop keeps each disc's `dx^2` for the z loop in a buffer
-/// of this many values (2 kB, a [`DriftScratch`]), which stays in the L1 cache.
+/// Discs per block of the corrector-predictor pass: its x loop keeps each disc's `dx^2` for the
+/// z loop in a buffer of this many values (2 kB, a [`DriftScratch`]), which stays in the L1
+/// cache.
 pub const BLOCK: usize = 256;
 
 /// The buffer of one block's `dx^2` (m^2) in [`predict_both`] and [`correct_predict_both`]: the
@@ -184,10 +191,11 @@ pub const BLOCK: usize = 256;
 /// is read; its contents on entry do not matter).
 pub type DriftScratch = [f64; BLOCK];
 
-/// One axis of one block of [`pass`]: per disc, the corrector if `correct` is given (the new
-/// `r_2` target is the force times `dt^2 / (2 m)`, plus the bias where there is one), then the
-/// predictor if `reference` is given, whose new `r_0` minus the disc's reference goes to
-/// `drift` with the disc's place in the block.
+/// One axis of one block of [`pass`] (or of the part of it that [`explicit_axis`] left): per
+/// disc, the corrector if `correct` is given (the new `r_2` target is the force times
+/// `dt^2 / (2 m)`, plus the bias where there is one), then the predictor if `reference` is
+/// given, whose new `r_0` minus the disc's reference goes to `drift` with the disc's place in
+/// the slices.
 #[inline(always)]
 fn pass_axis<S: SchemeKind>(
     r: [&mut [f64]; 6],
@@ -221,6 +229,39 @@ fn pass_axis<S: SchemeKind>(
     }
 }
 
+/// What the explicit pass does with each predicted centre's move `d` from its reference (m):
+/// along x it keeps `d^2` at the disc's place in the block, along z it adds `d^2` to that and
+/// tests the sum against the bound (m^2).
+enum Moves<'a> {
+    /// Keep `dx^2` in the buffer.
+    Keep(&'a mut [f64]),
+    /// Test `dx^2 + dz^2` (the buffer's `dx^2`) against the bound.
+    Test(&'a [f64], f64),
+}
+
+/// The corrector and the predictor of one axis of one block in explicit vectors, where there
+/// is a loop for the width and the scheme (AVX2, Gear 6: `integrator/avx2.rs`) and the CPU runs
+/// it: its whole vectors of discs, the same operations as [`pass_axis`]'s. Returns the number
+/// of discs done (0 where there is no such loop) and whether one of them moved past the bound
+/// of [`Moves::Test`] (or is not finite).
+#[inline(always)]
+fn explicit_axis<S: SchemeKind>(
+    vectors: Vectors,
+    r: [&mut [f64]; 6],
+    correct: (&[f64], &[f64], Option<f64>),
+    reference: &[f64],
+    moves: Moves<'_>,
+) -> (usize, bool) {
+    #[cfg(target_arch = "x86_64")]
+    if S::VALUES == 6 && vectors == Vectors::Avx2 && vectors.runs() {
+        // SAFETY: the CPU runs AVX2 (`Vectors::runs`).
+        #[allow(unsafe_code)]
+        return unsafe { avx2::correct_predict(r, correct, reference, moves) };
+    }
+    let _ = (vectors, r, correct, reference, moves);
+    (0, false)
+}
+
 /// One pass over both axes: per disc, the corrector if `correct` is given, then the predictor
 /// with its drift check if `predict` is given. Every caller passes them as constants, so each
 /// inlined copy keeps only its own steps. Returns whether some disc moved past the drift (or
@@ -238,6 +279,7 @@ fn pass<S: SchemeKind>(
     correct: Option<Correction<'_>>,
     predict: Option<Drift<'_>>,
     dx2: &mut DriftScratch,
+    vectors: Vectors,
 ) -> bool {
     let n = xs.r[0].len();
     let max_drift_sq = predict.map_or(0.0, |d| d.max_drift_sq);
@@ -246,32 +288,58 @@ fn pass<S: SchemeKind>(
     while start < n {
         let end = (start + BLOCK).min(n);
         let block = start..end;
-        let cx = correct.map(|c| {
-            (
-                &c.fx[block.clone()],
-                &c.half_dt2_over_mass[block.clone()],
-                None,
-            )
-        });
-        let cz = correct.map(|c| {
-            (
-                &c.fz[block.clone()],
-                &c.half_dt2_over_mass[block.clone()],
-                Some(c.bias_z),
-            )
-        });
+        // Where both steps run, the explicit pass takes the block's whole vectors (if the CPU
+        // and the scheme have one), the scalar loop the rest: `x_done`, `z_done` discs from
+        // the block's start.
+        let (mut x_done, mut z_done) = (0, 0);
+        if let (Some(c), Some(d)) = (correct, predict) {
+            let h = &c.half_dt2_over_mass[block.clone()];
+            (x_done, _) = explicit_axis::<S>(
+                vectors,
+                xs.r.each_mut().map(|a| &mut a[block.clone()]),
+                (&c.fx[block.clone()], h, None),
+                &d.x_ref[block.clone()],
+                Moves::Keep(&mut dx2[..block.len()]),
+            );
+        }
+        let rest = start + x_done..end;
         pass_axis::<S>(
-            xs.r.each_mut().map(|a| &mut a[block.clone()]),
-            cx,
-            predict.map(|d| &d.x_ref[block.clone()]),
-            |i, dx| dx2[i] = dx * dx,
+            xs.r.each_mut().map(|a| &mut a[rest.clone()]),
+            correct.map(|c| {
+                (
+                    &c.fx[rest.clone()],
+                    &c.half_dt2_over_mass[rest.clone()],
+                    None,
+                )
+            }),
+            predict.map(|d| &d.x_ref[rest.clone()]),
+            |i, dx| dx2[x_done + i] = dx * dx,
         );
+        if let (Some(c), Some(d)) = (correct, predict) {
+            let h = &c.half_dt2_over_mass[block.clone()];
+            let past;
+            (z_done, past) = explicit_axis::<S>(
+                vectors,
+                zs.r.each_mut().map(|a| &mut a[block.clone()]),
+                (&c.fz[block.clone()], h, Some(c.bias_z)),
+                &d.z_ref[block.clone()],
+                Moves::Test(&dx2[..block.len()], max_drift_sq),
+            );
+            moved |= past;
+        }
+        let rest = start + z_done..end;
         pass_axis::<S>(
-            zs.r.each_mut().map(|a| &mut a[block.clone()]),
-            cz,
-            predict.map(|d| &d.z_ref[block.clone()]),
+            zs.r.each_mut().map(|a| &mut a[rest.clone()]),
+            correct.map(|c| {
+                (
+                    &c.fz[rest.clone()],
+                    &c.half_dt2_over_mass[rest.clone()],
+                    Some(c.bias_z),
+                )
+            }),
+            predict.map(|d| &d.z_ref[rest.clone()]),
             // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which checks.
-            |i, dz| moved |= !(dx2[i] + dz * dz <= max_drift_sq),
+            |i, dz| moved |= !(dx2[z_done + i] + dz * dz <= max_drift_sq),
         );
         start = end;
     }
@@ -296,7 +364,7 @@ pub fn predict_both<S: SchemeKind>(
         predict_axis::<S>(zs);
         return true;
     };
-    pass::<S>(xs, zs, None, Some(drift), dx2)
+    pass::<S>(xs, zs, None, Some(drift), dx2, Vectors::Baseline)
 }
 
 /// Corrector over both axes in one pass: the new `r_2` target of disc i is its force (per `<m>`)
@@ -318,7 +386,14 @@ pub fn correct_both<S: SchemeKind>(
         bias_z,
     };
     // Without the predictor no drift is kept: the buffer is not touched.
-    pass::<S>(xs, zs, Some(correction), None, &mut [0.0; BLOCK]);
+    pass::<S>(
+        xs,
+        zs,
+        Some(correction),
+        None,
+        &mut [0.0; BLOCK],
+        Vectors::Baseline,
+    );
 }
 
 /// The corrector of one step and the predictor of the next over both axes in one pass (the
@@ -339,6 +414,7 @@ pub fn correct_predict_both<S: SchemeKind>(
     z_ref: &[f64],
     max_drift_sq: f64,
     dx2: &mut DriftScratch,
+    vectors: Vectors,
 ) -> bool {
     let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
         correct_both::<S>(xs, zs, fx, fz, half_dt2_over_mass, bias_z);
@@ -350,7 +426,7 @@ pub fn correct_predict_both<S: SchemeKind>(
         half_dt2_over_mass,
         bias_z,
     };
-    pass::<S>(xs, zs, Some(correction), Some(drift), dx2)
+    pass::<S>(xs, zs, Some(correction), Some(drift), dx2, vectors)
 }
 
 /// Compile-time choice of scheme, so that each kernel variant is a separate monomorphised loop.

@@ -18,7 +18,7 @@ pub(crate) const LATTICE_PITCH: f64 = 1.05;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum WallMass {
-    /// A disc of diameter `<d>`: mass `<m>` (the paper's "another particle of diameter <d>").
+    /// A disc of diameter `<d>`: mass `<m>` (the paper's "another particle of diameter `<d>`").
     Mean,
     /// Infinitely heavy: `m_eff = m_i` (as LAMMPS `fix wall/gran`).
     Infinite,

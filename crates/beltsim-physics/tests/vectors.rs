@@ -56,3 +56,18 @@ fn every_width_gives_the_same_bits_with_an_obstacle_and_each_scheme() {
         same_at_every_width(&m, &p);
     }
 }
+
+/// A count that fills neither the integrator's blocks (256 discs) nor its vectors: the second
+/// block has 45 discs, five groups of two vectors, one vector alone and one disc for the
+/// scalar code (at AVX2).
+#[test]
+fn every_width_gives_the_same_bits_for_a_count_that_fills_no_block() {
+    let mut m = Model::paper();
+    m.count = 301;
+    m.width_m = 30.0 * m.mean_diameter_m;
+    let mut p = Protocol::paper(&m);
+    p.settle_max_s = 0.1;
+    p.transient_cycles = 1;
+    p.average_cycles = 2;
+    same_at_every_width(&m, &p);
+}

@@ -15,7 +15,8 @@
 //! added in list order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs
 //! of two cells tested together). They too do the scalar loops' operations in their order, and
 //! the same test covers them. At the AVX2 width the force loop's pairs and belt contacts and the
-//! list search are written out too, at four lanes (`forces/avx2.rs`, `neighbors/avx2.rs`).
+//! list search are written out too, at four lanes (`forces/avx2.rs`, `neighbors/avx2.rs`), and
+//! so is the fused Gear 6 corrector-predictor pass (`integrator/avx2.rs`).
 
 use super::Simulation;
 use crate::error::{Abort, AbortKind};
@@ -167,6 +168,7 @@ impl Simulation {
                     &self.list.z_ref,
                     max_drift_sq,
                     &mut dx2,
+                    self.vectors,
                 );
             }
         }

@@ -1,0 +1,206 @@
+//! The Gear 6-value corrector of one step fused with the predictor of the next, along one axis,
+//! in explicit AVX2 vectors, two vectors of discs at a time, their operations interleaved.
+//!
+//! Compiled from the scalar loop, each vector of four discs waits on its chains of additions
+//! (the predictor's first row adds six values one after the other, after the corrector's
+//! product): one vector at a time, the core has little else to do meanwhile. With two, it
+//! works on one while the other waits. Every lane does the scalar code's operations
+//! ([`super::correct_one`], [`super::predict_one`]) in its order, separate multiplies and adds,
+//! so the same bits.
+
+#![allow(unsafe_code)]
+
+use std::arch::x86_64::*;
+
+use super::{Moves, GEAR6};
+
+/// Lanes of one vector.
+const LANES: usize = 4;
+
+/// Vectors of discs in flight.
+const GROUP: usize = 2;
+
+/// The constants of the corrector and the predictor, broadcast once.
+struct Coefficients {
+    g0: __m256d,
+    g1: __m256d,
+    g3: __m256d,
+    g4: __m256d,
+    g5: __m256d,
+    two: __m256d,
+    three: __m256d,
+    four: __m256d,
+    five: __m256d,
+    six: __m256d,
+    ten: __m256d,
+}
+
+impl Coefficients {
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn new() -> Self {
+        let c = _mm256_set1_pd;
+        Self {
+            g0: c(GEAR6[0]),
+            g1: c(GEAR6[1]),
+            g3: c(GEAR6[3]),
+            g4: c(GEAR6[4]),
+            g5: c(GEAR6[5]),
+            two: c(2.0),
+            three: c(3.0),
+            four: c(4.0),
+            five: c(5.0),
+            six: c(6.0),
+            ten: c(10.0),
+        }
+    }
+}
+
+/// The fused pass over the discs `0..4 k` of one block along one axis, for the largest such k
+/// (the caller evaluates the rest with the scalar code): per disc, the corrector with the new
+/// `r_2` target `f h (+ bias)` (`f` the force per `<m>`, `h = dt^2 / (2 m)` in s^2, the bias
+/// in m), the predictor, the move from `reference` (m). Returns the number of discs done and,
+/// for [`Moves::Test`], whether one of them moved past the bound (or is not finite).
+///
+/// Panics where a slice is shorter than `r[0]`.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn correct_predict(
+    r: [&mut [f64]; 6],
+    (f, h, bias): (&[f64], &[f64], Option<f64>),
+    reference: &[f64],
+    mut drift: Moves<'_>,
+) -> (usize, bool) {
+    let n = r[0].len();
+    let buffer = match &drift {
+        Moves::Keep(b) => b.len(),
+        Moves::Test(b, _) => b.len(),
+    };
+    let shortest = [f.len(), h.len(), reference.len(), buffer]
+        .into_iter()
+        .chain(r.iter().map(|a| a.len()))
+        .min();
+    assert!(
+        shortest >= Some(n),
+        "a slice of the pass is shorter than its discs"
+    );
+    let pass = Pass {
+        c: Coefficients::new(),
+        bias: bias.map(|b| _mm256_set1_pd(b)),
+        bound: _mm256_set1_pd(match drift {
+            Moves::Test(_, b) => b,
+            Moves::Keep(_) => 0.0,
+        }),
+    };
+    let p: [*mut f64; 6] = std::array::from_fn(|k| r[k].as_mut_ptr());
+    let whole = n - n % LANES;
+    let grouped = n - n % (GROUP * LANES);
+    let mut moved = _mm256_setzero_pd();
+    let mut i = 0;
+    // SAFETY (both loops): the vectors read and write `i..i + 4 G <= n`, in bounds of every
+    // slice (checked above); `p` holds the pointers of `r`, borrowed mutably here; the CPU
+    // runs AVX2 (this function is compiled for it).
+    while i < grouped {
+        moved = unsafe { pass.vectors::<GROUP>(p, (f, h), reference, &mut drift, i, moved) };
+        i += GROUP * LANES;
+    }
+    while i < whole {
+        moved = unsafe { pass.vectors::<1>(p, (f, h), reference, &mut drift, i, moved) };
+        i += LANES;
+    }
+    (whole, _mm256_movemask_pd(moved) != 0)
+}
+
+/// The constants of one pass.
+struct Pass {
+    c: Coefficients,
+    /// The bias of the `r_2` target, where there is one.
+    bias: Option<__m256d>,
+    /// The bound of [`Moves::Test`] (m^2).
+    bound: __m256d,
+}
+
+impl Pass {
+    /// The `G` vectors of discs from `i`, each step for every vector before the next step
+    /// (loops over `G` that the compiler unrolls); returns `moved` with the lanes that moved
+    /// past the bound set.
+    ///
+    /// # Safety
+    /// The CPU runs AVX2 (this is inlined into [`correct_predict`], compiled for it);
+    /// `i + 4 G` is at most the length of every slice and of the arrays behind `p`.
+    #[inline(always)]
+    unsafe fn vectors<const G: usize>(
+        &self,
+        p: [*mut f64; 6],
+        (f, h): (&[f64], &[f64]),
+        reference: &[f64],
+        drift: &mut Moves<'_>,
+        i: usize,
+        mut moved: __m256d,
+    ) -> __m256d {
+        let c = &self.c;
+        let at = |u: usize| i + u * LANES;
+        // SAFETY: the caller's bounds and CPU.
+        unsafe {
+            let mut v = [[_mm256_setzero_pd(); 6]; G];
+            let mut target = [_mm256_setzero_pd(); G];
+            for u in 0..G {
+                for k in 0..6 {
+                    v[u][k] = _mm256_loadu_pd(p[k].add(at(u)));
+                }
+                let t = _mm256_mul_pd(
+                    _mm256_loadu_pd(f.as_ptr().add(at(u))),
+                    _mm256_loadu_pd(h.as_ptr().add(at(u))),
+                );
+                target[u] = match self.bias {
+                    Some(b) => _mm256_add_pd(t, b),
+                    None => t,
+                };
+            }
+            // The corrector.
+            for u in 0..G {
+                let r = &mut v[u];
+                let d = _mm256_sub_pd(target[u], r[2]);
+                r[0] = _mm256_add_pd(r[0], _mm256_mul_pd(c.g0, d));
+                r[1] = _mm256_add_pd(r[1], _mm256_mul_pd(c.g1, d));
+                r[2] = target[u];
+                r[3] = _mm256_add_pd(r[3], _mm256_mul_pd(c.g3, d));
+                r[4] = _mm256_add_pd(r[4], _mm256_mul_pd(c.g4, d));
+                r[5] = _mm256_add_pd(r[5], _mm256_mul_pd(c.g5, d));
+            }
+            // The predictor, each row from the rows below it before they change.
+            for r in v.iter_mut() {
+                let sum = _mm256_add_pd(_mm256_add_pd(r[1], r[2]), r[3]);
+                let sum = _mm256_add_pd(_mm256_add_pd(sum, r[4]), r[5]);
+                r[0] = _mm256_add_pd(r[0], sum);
+                let sum = _mm256_add_pd(_mm256_mul_pd(c.two, r[2]), _mm256_mul_pd(c.three, r[3]));
+                let sum = _mm256_add_pd(sum, _mm256_mul_pd(c.four, r[4]));
+                let sum = _mm256_add_pd(sum, _mm256_mul_pd(c.five, r[5]));
+                r[1] = _mm256_add_pd(r[1], sum);
+                let sum = _mm256_add_pd(_mm256_mul_pd(c.three, r[3]), _mm256_mul_pd(c.six, r[4]));
+                let sum = _mm256_add_pd(sum, _mm256_mul_pd(c.ten, r[5]));
+                r[2] = _mm256_add_pd(r[2], sum);
+                let sum = _mm256_add_pd(_mm256_mul_pd(c.four, r[4]), _mm256_mul_pd(c.ten, r[5]));
+                r[3] = _mm256_add_pd(r[3], sum);
+                r[4] = _mm256_add_pd(r[4], _mm256_mul_pd(c.five, r[5]));
+            }
+            for (u, values) in v.iter().enumerate() {
+                for (k, value) in values.iter().enumerate() {
+                    _mm256_storeu_pd(p[k].add(at(u)), *value);
+                }
+                let d = _mm256_sub_pd(values[0], _mm256_loadu_pd(reference.as_ptr().add(at(u))));
+                let d2 = _mm256_mul_pd(d, d);
+                match drift {
+                    Moves::Keep(buffer) => _mm256_storeu_pd(buffer.as_mut_ptr().add(at(u)), d2),
+                    Moves::Test(buffer, _) => {
+                        let sum = _mm256_add_pd(_mm256_loadu_pd(buffer.as_ptr().add(at(u))), d2);
+                        // `!(sum <= bound)`: also true for NaN, as in the scalar test.
+                        let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, self.bound);
+                        moved = _mm256_or_pd(moved, past);
+                    }
+                }
+            }
+        }
+        moved
+    }
+}
