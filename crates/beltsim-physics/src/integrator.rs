@@ -105,6 +105,20 @@ impl Axis {
         }
     }
 
+    /// The six arrays' elements `range`.
+    #[inline(always)]
+    fn rows(&mut self, range: std::ops::Range<usize>) -> [&mut [f64]; 6] {
+        let [r0, r1, r2, r3, r4, r5] = &mut self.r;
+        [
+            &mut r0[range.clone()],
+            &mut r1[range.clone()],
+            &mut r2[range.clone()],
+            &mut r3[range.clone()],
+            &mut r4[range.clone()],
+            &mut r5[range],
+        ]
+    }
+
     /// Scaled derivatives of disc `i`.
     #[inline(always)]
     pub fn get(&self, i: usize) -> [f64; 6] {
@@ -296,7 +310,7 @@ fn pass<S: SchemeKind>(
             let h = &c.half_dt2_over_mass[block.clone()];
             (x_done, _) = explicit_axis::<S>(
                 vectors,
-                xs.r.each_mut().map(|a| &mut a[block.clone()]),
+                xs.rows(block.clone()),
                 (&c.fx[block.clone()], h, None),
                 &d.x_ref[block.clone()],
                 Moves::Keep(&mut dx2[..block.len()]),
@@ -304,7 +318,7 @@ fn pass<S: SchemeKind>(
         }
         let rest = start + x_done..end;
         pass_axis::<S>(
-            xs.r.each_mut().map(|a| &mut a[rest.clone()]),
+            xs.rows(rest.clone()),
             correct.map(|c| {
                 (
                     &c.fx[rest.clone()],
@@ -320,7 +334,7 @@ fn pass<S: SchemeKind>(
             let past;
             (z_done, past) = explicit_axis::<S>(
                 vectors,
-                zs.r.each_mut().map(|a| &mut a[block.clone()]),
+                zs.rows(block.clone()),
                 (&c.fz[block.clone()], h, Some(c.bias_z)),
                 &d.z_ref[block.clone()],
                 Moves::Test(&dx2[..block.len()], max_drift_sq),
@@ -329,7 +343,7 @@ fn pass<S: SchemeKind>(
         }
         let rest = start + z_done..end;
         pass_axis::<S>(
-            zs.r.each_mut().map(|a| &mut a[rest.clone()]),
+            zs.rows(rest.clone()),
             correct.map(|c| {
                 (
                     &c.fz[rest.clone()],
