@@ -38,6 +38,10 @@ pub struct ForceParams {
     pub half_width: f64,
     /// `1 / <d>` (1/m): overlap ratio against the belt's virtual disc.
     pub inv_d_mean: f64,
+    /// The largest `1 / d_i` of the discs (1/m), so that `delta` times it bounds a pair's
+    /// overlap ratio from above (the AVX2 pair loop skips the pairs it shows cannot set a new
+    /// largest overlap).
+    pub max_inv_diameter: f64,
 }
 
 /// The belt's state at the time of the force evaluation.

@@ -159,6 +159,7 @@ impl Simulation {
             zs.r[1][i] = d.vz_m_s * dt;
         }
         let d_max = diameter.iter().copied().fold(0.0, f64::max);
+        let max_inv_diameter = diameter.iter().map(|d| 1.0 / d).fold(0.0, f64::max);
         let obstacle = model.obstacle.map(|o| ObstacleGeom {
             x: o.x_m,
             z: o.z_m,
@@ -198,6 +199,7 @@ impl Simulation {
                 width: model.width_m,
                 half_width: 0.5 * model.width_m,
                 inv_d_mean: 1.0 / model.mean_diameter_m,
+                max_inv_diameter,
             },
             obstacle,
             phase: Phase::Settle,

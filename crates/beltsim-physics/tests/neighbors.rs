@@ -148,6 +148,7 @@ fn forces_from_the_list_equal_brute_force() {
         width: c.width,
         half_width: 0.5 * c.width,
         inv_d_mean: 1.0 / D,
+        max_inv_diameter: inv_d.iter().copied().fold(0.0, f64::max),
     };
     let mut list = VerletList::with_capacity(n);
     list.build(

@@ -7,7 +7,8 @@
 //! branch. The second evaluates the touching pairs four at a time, every term of the contact
 //! law per lane; the forces on both discs and the largest
 //! overlap are then added in list order, one pair after the other, as the scalar loop adds
-//! them, and the energies go to the lanes of [`LaneSums`] (vector c of the touching pairs to
+//! them (the overlap only where the vector's bound on it shows that a lane may set a new
+//! largest one), and the energies go to the lanes of [`LaneSums`] (vector c of the touching pairs to
 //! lanes 4 (c mod 2) ..), as the scalar loop's do. The last pairs that do not fill a vector
 //! (fewer than four) are left to the scalar code, in order, in both passes. The belt loop tests
 //! four discs at a time and evaluates the few on the belt with the scalar code.
@@ -332,6 +333,7 @@ pub(super) fn pairs<const SHEAR: bool>(
     let zero = _mm256_setzero_pd();
     let one = _mm256_set1_pd(1.0);
     let minus_one = _mm256_set1_pd(-1.0);
+    let max_inv_diameter = _mm256_set1_pd(p.max_inv_diameter);
     let touching = &contacts[..touching];
     // The energies in the lanes of `LaneSums`: vector c's lane l holds contact 4 c + l, which
     // goes to lane 4 (c mod 2) + l of the sums.
@@ -345,14 +347,13 @@ pub(super) fn pairs<const SHEAR: bool>(
         // SAFETY: the lanes read `touching[c..c + 4]`: pair indices below `pairs`, which pass 1
         // stored, whose discs it checked to be below n, the length of every per-disc slice;
         // the stores write whole local arrays.
-        let (i, j) = unsafe {
+        let (i, j, check) = unsafe {
             let ks = lanes_of(load_u32(touching, c));
             let i = ks.map(|k| *pair_i.get_unchecked(k) as usize);
             let j = ks.map(|k| *pair_j.get_unchecked(k) as usize);
             let (sum, meff) = (pick(pair_sum, ks), pick(pair_meff, ks));
             let (vxi, vxj) = (pick(kin.vx, i), pick(kin.vx, j));
             let (vzi, vzj) = (pick(kin.vz, i), pick(kin.vz, j));
-            let (idi, idj) = (pick(inv_diameter, i), pick(inv_diameter, j));
             let (dx, dz, r2) = test.image.of(xz, i, j);
             let r = _mm256_sqrt_pd(r2);
             let inv_r = _mm256_div_pd(one, r);
@@ -384,11 +385,22 @@ pub(super) fn pairs<const SHEAR: bool>(
                     _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(damping_s, meff), vt), vt);
                 dissipated_sum[half] = _mm256_add_pd(dissipated_sum[half], dissipated_s);
             }
-            let ratio = _mm256_mul_pd(delta, _mm256_max_pd(idi, idj));
-            for (slot, v) in out.iter_mut().zip([fxi, fzi, ratio]) {
-                _mm256_storeu_pd(slot.as_mut_ptr(), v);
+            _mm256_storeu_pd(out[0].as_mut_ptr(), fxi);
+            _mm256_storeu_pd(out[1].as_mut_ptr(), fzi);
+            // The overlap ratio `delta max(1 / d_i, 1 / d_j)` is at most `delta` times the
+            // largest `1 / d` (a product rounded the same way, of a larger factor; a negative
+            // `delta` gives a ratio below the largest overlap, which is at least 0): where that
+            // is at most the largest overlap so far in every lane, no lane can set a new one,
+            // and the discs' diameters are not read. A NaN is always checked.
+            let bound = _mm256_mul_pd(delta, max_inv_diameter);
+            let so_far = _mm256_set1_pd(t.max_overlap);
+            let check = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_NLE_UQ>(bound, so_far)) != 0;
+            if check {
+                let (idi, idj) = (pick(inv_diameter, i), pick(inv_diameter, j));
+                let ratio = _mm256_mul_pd(delta, _mm256_max_pd(idi, idj));
+                _mm256_storeu_pd(out[2].as_mut_ptr(), ratio);
             }
-            (i, j)
+            (i, j, check)
         };
         let [fxs, fzs, ratio] = &out;
         for l in 0..LANES {
@@ -397,7 +409,7 @@ pub(super) fn pairs<const SHEAR: bool>(
             fz[i] += fzs[l];
             fx[j] -= fxs[l];
             fz[j] -= fzs[l];
-            if ratio[l] > t.max_overlap {
+            if check && ratio[l] > t.max_overlap {
                 t.max_overlap = ratio[l];
                 t.worst = i as u32;
             }
