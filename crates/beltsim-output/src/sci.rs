@@ -109,7 +109,8 @@ fn digits(v: f64, decimals: usize) -> Option<(u64, i32)> {
         let scaled = a / pow10(e - d)?;
         // Near a tie, or near where the rounding moves to the next power: not decided here.
         let near = |edge: f64| (scaled - edge).abs() < MARGIN;
-        // The quotient is positive and below 2^34: truncation is its floor.
+        // The quotient is positive and below 2^37 (2^34 once `e` is right, 10 times that with
+        // the estimate one low): truncation is its floor.
         if near(low - 0.5) || near(high - 0.5) || near((scaled as u64) as f64 + 0.5) {
             return None;
         }

@@ -285,7 +285,8 @@ fn explicit_axis<S: SchemeKind>(
 /// `dz^2` to the block's `dx^2`: one loop over both axes holds a disc's twelve values and the
 /// constants of both axes at once, more than the vector registers, and waits on the long
 /// chains of additions of both; one axis at a time, more discs are in flight. Every disc gets
-/// the same operations in the same order, so the same bits.
+/// the same operations in the same order, so the same bits. Where both steps run, a block's
+/// whole vectors go to [`explicit_axis`] at the width `vectors` where it has a loop.
 #[inline(always)]
 fn pass<S: SchemeKind>(
     xs: &mut Axis,
@@ -414,7 +415,9 @@ pub fn correct_both<S: SchemeKind>(
 /// arrays are read and written once per step instead of twice, which is what a system larger
 /// than the cache pays for): per disc exactly [`correct_both`] then [`predict_both`], so the
 /// same bits. Returns whether some disc's predicted centre moved farther than
-/// `sqrt(max_drift_sq)` from its reference, as [`predict_both`] does.
+/// `sqrt(max_drift_sq)` from its reference, as [`predict_both`] does. `vectors` is the width
+/// the caller runs at: at AVX2 with Gear 6 the pass is the explicit one of `integrator/avx2.rs`
+/// (the same bits again).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn correct_predict_both<S: SchemeKind>(
