@@ -131,6 +131,7 @@ fn digits(v: f64, decimals: usize) -> Option<(u64, i32)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use beltsim_physics::rng::Rng;
 
     fn fast(v: f64, decimals: usize) -> String {
         let mut s = String::new();
@@ -155,25 +156,19 @@ mod tests {
     /// next to them, and the extremes.
     #[test]
     fn every_number_gets_the_standard_formatters_text() {
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut rng = Rng::new(0x9e37_79b9_7f4a_7c15);
         for _ in 0..300_000 {
-            let v = f64::from_bits(next());
+            let v = f64::from_bits(rng.next_u64());
             if v.is_finite() {
                 check(v);
             }
         }
         for _ in 0..100_000 {
             // Uniform in [-1, 1) times a power of ten, and a few-digit decimal.
-            let u = (next() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
-            let p = (next() % 40) as i32 - 20;
+            let u = rng.range(-1.0, 1.0);
+            let p = rng.below(40) as i32 - 20;
             check(u * 10f64.powi(p));
-            check((next() % 100_000) as f64 * 10f64.powi(p));
+            check(rng.below(100_000) as f64 * 10f64.powi(p));
         }
         for p in -300..=300 {
             let t = 10f64.powi(p);
@@ -197,8 +192,11 @@ mod tests {
         // The doubles nearest to decimal ties (not ties themselves: within a unit in the last
         // place of one, where the quotient's own error matters) and their neighbours.
         for _ in 0..100_000 {
-            let p = (next() % 560) as i32 - 280;
-            for digits in [1_000_000_000 + next() % 9_000_000_000, 1000 + next() % 9000] {
+            let p = rng.below(560) as i32 - 280;
+            for digits in [
+                1_000_000_000 + rng.below(9_000_000_000),
+                1000 + rng.below(9000),
+            ] {
                 let v: f64 = format!("{digits}5e{p}").parse().expect("a decimal");
                 for w in [v, v.next_up(), v.next_down()] {
                     check(w);
