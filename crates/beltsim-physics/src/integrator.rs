@@ -285,8 +285,8 @@ fn explicit_axis<S: SchemeKind>(
 /// `dz^2` to the block's `dx^2`: one loop over both axes holds a disc's twelve values and the
 /// constants of both axes at once, more than the vector registers, and waits on the long
 /// chains of additions of both; one axis at a time, more discs are in flight. Every disc gets
-/// the same operations in the same order, so the same bits. Where both steps run, a block's
-/// whole vectors go to [`explicit_axis`] at the width `vectors` where it has a loop.
+/// the same operations in the same order, so the same bits. Each axis of a block is
+/// [`block_axis`]'s, which gives the explicit loop of the width `vectors` what it can take.
 #[inline(always)]
 fn pass<S: SchemeKind>(
     xs: &mut Axis,
@@ -303,61 +303,88 @@ fn pass<S: SchemeKind>(
     while start < n {
         let end = (start + BLOCK).min(n);
         let block = start..end;
-        // Where both steps run, the explicit pass takes the block's whole vectors (if the CPU
-        // and the scheme have one), the scalar loop the rest: `x_done`, `z_done` discs from
-        // the block's start.
-        let (mut x_done, mut z_done) = (0, 0);
-        if let (Some(c), Some(d)) = (correct, predict) {
-            let h = &c.half_dt2_over_mass[block.clone()];
-            (x_done, _) = explicit_axis::<S>(
-                vectors,
-                xs.rows(block.clone()),
-                (&c.fx[block.clone()], h, None),
-                &d.x_ref[block.clone()],
-                Moves::Keep(&mut dx2[..block.len()]),
-            );
-        }
-        let rest = start + x_done..end;
-        pass_axis::<S>(
-            xs.rows(rest.clone()),
+        let buffer = &mut dx2[..block.len()];
+        block_axis::<S, false>(
+            vectors,
+            xs.rows(block.clone()),
             correct.map(|c| {
                 (
-                    &c.fx[rest.clone()],
-                    &c.half_dt2_over_mass[rest.clone()],
+                    &c.fx[block.clone()],
+                    &c.half_dt2_over_mass[block.clone()],
                     None,
                 )
             }),
-            predict.map(|d| &d.x_ref[rest.clone()]),
-            |i, dx| dx2[x_done + i] = dx * dx,
+            predict.map(|d| &d.x_ref[block.clone()]),
+            buffer,
+            max_drift_sq,
         );
-        if let (Some(c), Some(d)) = (correct, predict) {
-            let h = &c.half_dt2_over_mass[block.clone()];
-            let past;
-            (z_done, past) = explicit_axis::<S>(
-                vectors,
-                zs.rows(block.clone()),
-                (&c.fz[block.clone()], h, Some(c.bias_z)),
-                &d.z_ref[block.clone()],
-                Moves::Test(&dx2[..block.len()], max_drift_sq),
-            );
-            moved |= past;
-        }
-        let rest = start + z_done..end;
-        pass_axis::<S>(
-            zs.rows(rest.clone()),
+        moved |= block_axis::<S, true>(
+            vectors,
+            zs.rows(block.clone()),
             correct.map(|c| {
                 (
-                    &c.fz[rest.clone()],
-                    &c.half_dt2_over_mass[rest.clone()],
+                    &c.fz[block.clone()],
+                    &c.half_dt2_over_mass[block.clone()],
                     Some(c.bias_z),
                 )
             }),
-            predict.map(|d| &d.z_ref[rest.clone()]),
-            // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which checks.
-            |i, dz| moved |= !(dx2[z_done + i] + dz * dz <= max_drift_sq),
+            predict.map(|d| &d.z_ref[block.clone()]),
+            buffer,
+            max_drift_sq,
         );
         start = end;
     }
+    moved
+}
+
+/// One axis of one block of [`pass`] (every slice the block's): where both steps run, the
+/// block's whole vectors by [`explicit_axis`] (if the width and the scheme have a loop), the
+/// rest by [`pass_axis`]. Each disc's predicted move `d` from its reference goes to the block's
+/// buffer of `dx^2`: along x (`TEST` false) `d^2` is kept there, along z (`TEST` true) it is
+/// added to it and the sum tested against `max_drift_sq` (m^2). Returns whether a disc moved
+/// past it (or is not finite).
+#[inline(always)]
+fn block_axis<S: SchemeKind, const TEST: bool>(
+    vectors: Vectors,
+    r: [&mut [f64]; 6],
+    correct: Option<(&[f64], &[f64], Option<f64>)>,
+    reference: Option<&[f64]>,
+    dx2: &mut [f64],
+    max_drift_sq: f64,
+) -> bool {
+    // The rows named, not mapped: `array::map` was called, not inlined, in the step loop.
+    let [r0, r1, r2, r3, r4, r5] = r;
+    let (mut done, mut moved) = (0, false);
+    if let (Some(c), Some(reference)) = (correct, reference) {
+        let moves = if TEST {
+            Moves::Test(dx2, max_drift_sq)
+        } else {
+            Moves::Keep(dx2)
+        };
+        let rows = [&mut *r0, &mut *r1, &mut *r2, &mut *r3, &mut *r4, &mut *r5];
+        (done, moved) = explicit_axis::<S>(vectors, rows, c, reference, moves);
+    }
+    pass_axis::<S>(
+        [
+            &mut r0[done..],
+            &mut r1[done..],
+            &mut r2[done..],
+            &mut r3[done..],
+            &mut r4[done..],
+            &mut r5[done..],
+        ],
+        correct.map(|(f, h, bias)| (&f[done..], &h[done..], bias)),
+        reference.map(|x| &x[done..]),
+        |i, d| {
+            if TEST {
+                // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which
+                // checks.
+                moved |= !(dx2[done + i] + d * d <= max_drift_sq);
+            } else {
+                dx2[done + i] = d * d;
+            }
+        },
+    );
     moved
 }
 

@@ -13,9 +13,7 @@
 use std::arch::x86_64::*;
 
 use super::{Moves, GEAR6};
-
-/// Lanes of one vector.
-const LANES: usize = 4;
+use crate::simd::avx2::LANES;
 
 /// Vectors of discs in flight.
 const GROUP: usize = 2;
