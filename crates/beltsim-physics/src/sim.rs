@@ -159,7 +159,8 @@ impl Simulation {
             zs.r[1][i] = d.vz_m_s * dt;
         }
         let d_max = diameter.iter().copied().fold(0.0, f64::max);
-        let max_inv_diameter = diameter.iter().map(|d| 1.0 / d).fold(0.0, f64::max);
+        let inv_diameter: Vec<f64> = diameter.iter().map(|d| 1.0 / d).collect();
+        let max_inv_diameter = inv_diameter.iter().copied().fold(0.0, f64::max);
         let obstacle = model.obstacle.map(|o| ObstacleGeom {
             x: o.x_m,
             z: o.z_m,
@@ -170,7 +171,7 @@ impl Simulation {
             id: (0..n as u32).collect(),
             image: vec![0; n],
             radius: diameter.iter().map(|d| 0.5 * d).collect(),
-            inv_diameter: diameter.iter().map(|d| 1.0 / d).collect(),
+            inv_diameter,
             half_dt2_over_mass: mass.iter().map(|m| 0.5 * dt * dt / m).collect(),
             meff_belt: mass.iter().map(|&m| effective_mass(m, wall_mass)).collect(),
             meff_obstacle: mass

@@ -5,13 +5,13 @@
 //! for contact, two such vectors together (see [`Pass1`]), and packs the indices of the
 //! touching ones into a scratch list with a table of the sixteen lane patterns, without a
 //! branch. The second evaluates the touching pairs four at a time, every term of the contact
-//! law per lane; the forces on both discs and the largest
-//! overlap are then added in list order, one pair after the other, as the scalar loop adds
-//! them (the overlap only where the vector's bound on it shows that a lane may set a new
-//! largest one), and the energies go to the lanes of [`LaneSums`] (vector c of the touching pairs to
-//! lanes 4 (c mod 2) ..), as the scalar loop's do. The last pairs that do not fill a vector
-//! (fewer than four) are left to the scalar code, in order, in both passes. The belt loop tests
-//! four discs at a time and evaluates the few on the belt with the scalar code.
+//! law per lane; the forces on both discs and the largest overlap are then added in list
+//! order, one pair after the other, as the scalar loop adds them (the overlap only where the
+//! vector's bound on it shows that a lane may set a new largest one), and the energies go to
+//! the lanes of [`LaneSums`] (vector c of the touching pairs to lanes 4 (c mod 2) ..), as the
+//! scalar loop's do. The last pairs that do not fill a vector (fewer than four) are left to the
+//! scalar code, in order, in both passes. The belt loop tests four discs at a time and
+//! evaluates the few on the belt with the scalar code.
 //!
 //! Every lane does the scalar loop's operations in its order: separate multiplies and adds (no
 //! fused multiply-add), IEEE square root and division, the same comparisons. So this loop gives
