@@ -4,9 +4,11 @@
 //! Compiled from the scalar loop, each vector of four discs waits on its chains of additions
 //! (the predictor's first row adds six values one after the other, after the corrector's
 //! product): one vector at a time, the core has little else to do meanwhile. With two, it
-//! works on one while the other waits. Every lane does the scalar code's operations
-//! ([`super::correct_one`], [`super::predict_one`]) in its order, separate multiplies and adds,
-//! so the same bits.
+//! works on one while the other waits. Each kind of move (kept along x, tested along z) and of
+//! target (with gravity's bias along z, none along x) has a loop of its own, chosen once per
+//! call: a loop that chose per vector kept the branches and spilled a register to the stack.
+//! Every lane does the scalar code's operations ([`super::correct_one`], [`super::predict_one`])
+//! in its order, separate multiplies and adds, so the same bits.
 
 #![allow(unsafe_code)]
 
@@ -67,7 +69,7 @@ pub(super) fn correct_predict(
     r: [&mut [f64]; 6],
     (f, h, bias): (&[f64], &[f64], Option<f64>),
     reference: &[f64],
-    mut drift: Moves<'_>,
+    drift: Moves<'_>,
 ) -> (usize, bool) {
     let n = r[0].len();
     let buffer = match &drift {
@@ -82,40 +84,112 @@ pub(super) fn correct_predict(
         shortest >= Some(n),
         "a slice of the pass is shorter than its discs"
     );
+    let p: [*mut f64; 6] = std::array::from_fn(|k| r[k].as_mut_ptr());
+    // One loop for each kind of move and bias, chosen here once rather than per vector.
+    // SAFETY: the slices' lengths checked above; the CPU runs AVX2 (this function is compiled
+    // for it).
+    unsafe {
+        match (drift, bias) {
+            (Moves::Keep(b), None) => run::<_, false>(p, (f, h, 0.0), reference, Keep(b), n),
+            (Moves::Keep(b), Some(v)) => run::<_, true>(p, (f, h, v), reference, Keep(b), n),
+            (Moves::Test(b, bound), None) => {
+                run::<_, false>(p, (f, h, 0.0), reference, Test::new(b, bound), n)
+            }
+            (Moves::Test(b, bound), Some(v)) => {
+                run::<_, true>(p, (f, h, v), reference, Test::new(b, bound), n)
+            }
+        }
+    }
+}
+
+/// [`correct_predict`] with its kind of move `D` and whether the target has a bias, over `n`
+/// discs.
+///
+/// # Safety
+/// The CPU runs AVX2; every slice, the arrays behind `p` and the buffer of `drift` hold at
+/// least `n` values.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn run<D: Drift, const BIAS: bool>(
+    p: [*mut f64; 6],
+    (f, h, bias): (&[f64], &[f64], f64),
+    reference: &[f64],
+    mut drift: D,
+    n: usize,
+) -> (usize, bool) {
     let pass = Pass {
         c: Coefficients::new(),
-        bias: bias.map(|b| _mm256_set1_pd(b)),
-        bound: _mm256_set1_pd(match drift {
-            Moves::Test(_, b) => b,
-            Moves::Keep(_) => 0.0,
-        }),
+        bias: _mm256_set1_pd(bias),
     };
-    let p: [*mut f64; 6] = std::array::from_fn(|k| r[k].as_mut_ptr());
     let whole = n - n % LANES;
     let grouped = n - n % (GROUP * LANES);
     let mut moved = _mm256_setzero_pd();
     let mut i = 0;
     // SAFETY (both loops): the vectors read and write `i..i + 4 G <= n`, in bounds of every
-    // slice (checked above); `p` holds the pointers of `r`, borrowed mutably here; the CPU
-    // runs AVX2 (this function is compiled for it).
+    // slice (the caller's); `p` holds the pointers of the caller's arrays, borrowed mutably by
+    // it.
     while i < grouped {
-        moved = unsafe { pass.vectors::<GROUP>(p, (f, h), reference, &mut drift, i, moved) };
+        moved =
+            unsafe { pass.vectors::<GROUP, D, BIAS>(p, (f, h), reference, &mut drift, i, moved) };
         i += GROUP * LANES;
     }
     while i < whole {
-        moved = unsafe { pass.vectors::<1>(p, (f, h), reference, &mut drift, i, moved) };
+        moved = unsafe { pass.vectors::<1, D, BIAS>(p, (f, h), reference, &mut drift, i, moved) };
         i += LANES;
     }
     (whole, _mm256_movemask_pd(moved) != 0)
 }
 
+/// What the pass does with each disc's squared move along its axis.
+trait Drift {
+    /// The move `d2` (m^2) of the vector of discs from `at`: kept, or tested, setting the lanes
+    /// past the bound in `moved`.
+    ///
+    /// # Safety
+    /// The CPU runs AVX2; `at + 4` is at most the buffer's length.
+    unsafe fn record(&mut self, at: usize, d2: __m256d, moved: &mut __m256d);
+}
+
+/// [`Moves::Keep`].
+struct Keep<'a>(&'a mut [f64]);
+
+/// [`Moves::Test`]: the buffer and the bound (m^2), broadcast.
+struct Test<'a>(&'a [f64], __m256d);
+
+impl<'a> Test<'a> {
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn new(buffer: &'a [f64], bound: f64) -> Self {
+        Self(buffer, _mm256_set1_pd(bound))
+    }
+}
+
+impl Drift for Keep<'_> {
+    #[inline(always)]
+    unsafe fn record(&mut self, at: usize, d2: __m256d, _: &mut __m256d) {
+        // SAFETY: the caller's bounds and CPU.
+        unsafe { _mm256_storeu_pd(self.0.as_mut_ptr().add(at), d2) }
+    }
+}
+
+impl Drift for Test<'_> {
+    #[inline(always)]
+    unsafe fn record(&mut self, at: usize, d2: __m256d, moved: &mut __m256d) {
+        // SAFETY: the caller's bounds and CPU.
+        unsafe {
+            let sum = _mm256_add_pd(_mm256_loadu_pd(self.0.as_ptr().add(at)), d2);
+            // `!(sum <= bound)`: also true for NaN, as in the scalar test.
+            let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, self.1);
+            *moved = _mm256_or_pd(*moved, past);
+        }
+    }
+}
+
 /// The constants of one pass.
 struct Pass {
     c: Coefficients,
-    /// The bias of the `r_2` target, where there is one.
-    bias: Option<__m256d>,
-    /// The bound of [`Moves::Test`] (m^2).
-    bound: __m256d,
+    /// The bias of the `r_2` target (m; read only where there is one).
+    bias: __m256d,
 }
 
 impl Pass {
@@ -127,12 +201,12 @@ impl Pass {
     /// The CPU runs AVX2 (this is inlined into [`correct_predict`], compiled for it);
     /// `i + 4 G` is at most the length of every slice and of the arrays behind `p`.
     #[inline(always)]
-    unsafe fn vectors<const G: usize>(
+    unsafe fn vectors<const G: usize, D: Drift, const BIAS: bool>(
         &self,
         p: [*mut f64; 6],
         (f, h): (&[f64], &[f64]),
         reference: &[f64],
-        drift: &mut Moves<'_>,
+        drift: &mut D,
         i: usize,
         mut moved: __m256d,
     ) -> __m256d {
@@ -150,10 +224,7 @@ impl Pass {
                     _mm256_loadu_pd(f.as_ptr().add(at(u))),
                     _mm256_loadu_pd(h.as_ptr().add(at(u))),
                 );
-                target[u] = match self.bias {
-                    Some(b) => _mm256_add_pd(t, b),
-                    None => t,
-                };
+                target[u] = if BIAS { _mm256_add_pd(t, self.bias) } else { t };
             }
             // The corrector.
             for u in 0..G {
@@ -187,16 +258,7 @@ impl Pass {
                     _mm256_storeu_pd(p[k].add(at(u)), *value);
                 }
                 let d = _mm256_sub_pd(values[0], _mm256_loadu_pd(reference.as_ptr().add(at(u))));
-                let d2 = _mm256_mul_pd(d, d);
-                match drift {
-                    Moves::Keep(buffer) => _mm256_storeu_pd(buffer.as_mut_ptr().add(at(u)), d2),
-                    Moves::Test(buffer, _) => {
-                        let sum = _mm256_add_pd(_mm256_loadu_pd(buffer.as_ptr().add(at(u))), d2);
-                        // `!(sum <= bound)`: also true for NaN, as in the scalar test.
-                        let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, self.bound);
-                        moved = _mm256_or_pd(moved, past);
-                    }
-                }
+                drift.record(at(u), _mm256_mul_pd(d, d), &mut moved);
             }
         }
         moved
