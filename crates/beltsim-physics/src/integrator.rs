@@ -243,36 +243,28 @@ fn pass_axis<S: SchemeKind>(
     }
 }
 
-/// What the explicit pass does with each predicted centre's move `d` from its reference (m):
-/// along x it keeps `d^2` at the disc's place in the block, along z it adds `d^2` to that and
-/// tests the sum against the bound (m^2).
-enum Moves<'a> {
-    /// Keep `dx^2` in the buffer.
-    Keep(&'a mut [f64]),
-    /// Test `dx^2 + dz^2` (the buffer's `dx^2`) against the bound.
-    Test(&'a [f64], f64),
-}
-
 /// The corrector and the predictor of one axis of one block in explicit vectors, where there
 /// is a loop for the width and the scheme (AVX2, Gear 6: `integrator/avx2.rs`) and the CPU runs
-/// it: its whole vectors of discs, the same operations as [`pass_axis`]'s. Returns the number
-/// of discs done (0 where there is no such loop) and whether one of them moved past the bound
-/// of [`Moves::Test`] (or is not finite).
+/// it: its whole vectors of discs, the same operations as [`pass_axis`]'s, the moves kept in
+/// or tested with `dx2` as [`block_axis`] does. Returns the number of discs done (0 where there
+/// is no such loop) and, where `TEST`, whether one of them moved past `max_drift_sq` (or is not
+/// finite).
 #[inline(always)]
-fn explicit_axis<S: SchemeKind>(
+fn explicit_axis<S: SchemeKind, const TEST: bool>(
     vectors: Vectors,
     r: [&mut [f64]; 6],
     correct: (&[f64], &[f64], Option<f64>),
     reference: &[f64],
-    moves: Moves<'_>,
+    dx2: &mut [f64],
+    max_drift_sq: f64,
 ) -> (usize, bool) {
     #[cfg(target_arch = "x86_64")]
     if S::VALUES == 6 && vectors == Vectors::Avx2 && vectors.runs() {
         // SAFETY: the CPU runs AVX2 (`Vectors::runs`).
         #[allow(unsafe_code)]
-        return unsafe { avx2::correct_predict(r, correct, reference, moves) };
+        return unsafe { avx2::correct_predict::<TEST>(r, correct, reference, dx2, max_drift_sq) };
     }
-    let _ = (vectors, r, correct, reference, moves);
+    let _ = (vectors, r, correct, reference, dx2, max_drift_sq);
     (0, false)
 }
 
@@ -356,13 +348,9 @@ fn block_axis<S: SchemeKind, const TEST: bool>(
     let [r0, r1, r2, r3, r4, r5] = r;
     let (mut done, mut moved) = (0, false);
     if let (Some(c), Some(reference)) = (correct, reference) {
-        let moves = if TEST {
-            Moves::Test(dx2, max_drift_sq)
-        } else {
-            Moves::Keep(dx2)
-        };
         let rows = [&mut *r0, &mut *r1, &mut *r2, &mut *r3, &mut *r4, &mut *r5];
-        (done, moved) = explicit_axis::<S>(vectors, rows, c, reference, moves);
+        (done, moved) =
+            explicit_axis::<S, TEST>(vectors, rows, c, reference, &mut *dx2, max_drift_sq);
     }
     pass_axis::<S>(
         [

@@ -4,9 +4,10 @@
 //! Compiled from the scalar loop, each vector of four discs waits on its chains of additions
 //! (the predictor's first row adds six values one after the other, after the corrector's
 //! product): one vector at a time, the core has little else to do meanwhile. With two, it
-//! works on one while the other waits. Each kind of move (kept along x, tested along z) and of
-//! target (with gravity's bias along z, none along x) has a loop of its own, chosen once per
-//! call: a loop that chose per vector kept the branches and spilled a register to the stack.
+//! works on one while the other waits. Each kind of move (kept along x, tested along z: a const
+//! parameter from the caller) and of target (with gravity's bias along z, none along x: chosen
+//! once per call) has a loop of its own: a loop that chose per vector kept the branches and
+//! spilled a register to the stack.
 //! Every lane does the scalar code's operations ([`super::correct_one`], [`super::predict_one`])
 //! in its order, separate multiplies and adds, so the same bits.
 
@@ -14,7 +15,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{Moves, GEAR6};
+use super::GEAR6;
 use crate::simd::avx2::LANES;
 
 /// Vectors of discs in flight.
@@ -59,24 +60,23 @@ impl Coefficients {
 /// The fused pass over the discs `0..4 k` of one block along one axis, for the largest such k
 /// (the caller evaluates the rest with the scalar code): per disc, the corrector with the new
 /// `r_2` target `f h (+ bias)` (`f` the force per `<m>`, `h = dt^2 / (2 m)` in s^2, the bias
-/// in m), the predictor, the move from `reference` (m). Returns the number of discs done and,
-/// for [`Moves::Test`], whether one of them moved past the bound (or is not finite).
+/// in m), the predictor, and the squared move `d^2` from `reference` (m^2): kept in `dx2` at
+/// the disc's place (`TEST` false, along x), or added to it and tested against `max_drift_sq`
+/// (`TEST` true, along z). Returns the number of discs done and, where `TEST`, whether one of
+/// them moved past the bound (or is not finite).
 ///
 /// Panics where a slice is shorter than `r[0]`.
 #[inline]
 #[target_feature(enable = "avx2")]
-pub(super) fn correct_predict(
+pub(super) fn correct_predict<const TEST: bool>(
     r: [&mut [f64]; 6],
     (f, h, bias): (&[f64], &[f64], Option<f64>),
     reference: &[f64],
-    drift: Moves<'_>,
+    dx2: &mut [f64],
+    max_drift_sq: f64,
 ) -> (usize, bool) {
     let n = r[0].len();
-    let buffer = match &drift {
-        Moves::Keep(b) => b.len(),
-        Moves::Test(b, _) => b.len(),
-    };
-    let shortest = [f.len(), h.len(), reference.len(), buffer]
+    let shortest = [f.len(), h.len(), reference.len(), dx2.len()]
         .into_iter()
         .chain(r.iter().map(|a| a.len()))
         .min();
@@ -85,41 +85,36 @@ pub(super) fn correct_predict(
         "a slice of the pass is shorter than its discs"
     );
     let p: [*mut f64; 6] = std::array::from_fn(|k| r[k].as_mut_ptr());
-    // One loop for each kind of move and bias, chosen here once rather than per vector.
+    let bound = _mm256_set1_pd(max_drift_sq);
+    // The bias chosen here once rather than per vector.
     // SAFETY: the slices' lengths checked above; the CPU runs AVX2 (this function is compiled
     // for it).
     unsafe {
-        match (drift, bias) {
-            (Moves::Keep(b), None) => run::<_, false>(p, (f, h, 0.0), reference, Keep(b), n),
-            (Moves::Keep(b), Some(v)) => run::<_, true>(p, (f, h, v), reference, Keep(b), n),
-            (Moves::Test(b, bound), None) => {
-                run::<_, false>(p, (f, h, 0.0), reference, Test::new(b, bound), n)
-            }
-            (Moves::Test(b, bound), Some(v)) => {
-                run::<_, true>(p, (f, h, v), reference, Test::new(b, bound), n)
-            }
+        match bias {
+            None => run::<TEST, false>(p, (f, h, 0.0), reference, (dx2, bound), n),
+            Some(b) => run::<TEST, true>(p, (f, h, b), reference, (dx2, bound), n),
         }
     }
 }
 
-/// [`correct_predict`] with its kind of move `D` and whether the target has a bias, over `n`
-/// discs.
+/// [`correct_predict`] with the kind of move (`TEST`) and whether the target has a bias, over
+/// `n` discs; `drift` is the buffer of `dx^2` and the bound (m^2), broadcast.
 ///
 /// # Safety
-/// The CPU runs AVX2; every slice, the arrays behind `p` and the buffer of `drift` hold at
-/// least `n` values.
+/// The CPU runs AVX2; every slice and the arrays behind `p` hold at least `n` values.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn run<D: Drift, const BIAS: bool>(
+unsafe fn run<const TEST: bool, const BIAS: bool>(
     p: [*mut f64; 6],
     (f, h, bias): (&[f64], &[f64], f64),
     reference: &[f64],
-    mut drift: D,
+    (dx2, bound): (&mut [f64], __m256d),
     n: usize,
 ) -> (usize, bool) {
     let pass = Pass {
         c: Coefficients::new(),
         bias: _mm256_set1_pd(bias),
+        bound,
     };
     let whole = n - n % LANES;
     let grouped = n - n % (GROUP * LANES);
@@ -129,60 +124,14 @@ unsafe fn run<D: Drift, const BIAS: bool>(
     // slice (the caller's); `p` holds the pointers of the caller's arrays, borrowed mutably by
     // it.
     while i < grouped {
-        moved =
-            unsafe { pass.vectors::<GROUP, D, BIAS>(p, (f, h), reference, &mut drift, i, moved) };
+        moved = unsafe { pass.vectors::<GROUP, TEST, BIAS>(p, (f, h), reference, dx2, i, moved) };
         i += GROUP * LANES;
     }
     while i < whole {
-        moved = unsafe { pass.vectors::<1, D, BIAS>(p, (f, h), reference, &mut drift, i, moved) };
+        moved = unsafe { pass.vectors::<1, TEST, BIAS>(p, (f, h), reference, dx2, i, moved) };
         i += LANES;
     }
     (whole, _mm256_movemask_pd(moved) != 0)
-}
-
-/// What the pass does with each disc's squared move along its axis.
-trait Drift {
-    /// The move `d2` (m^2) of the vector of discs from `at`: kept, or tested, setting the lanes
-    /// past the bound in `moved`.
-    ///
-    /// # Safety
-    /// The CPU runs AVX2; `at + 4` is at most the buffer's length.
-    unsafe fn record(&mut self, at: usize, d2: __m256d, moved: &mut __m256d);
-}
-
-/// [`Moves::Keep`].
-struct Keep<'a>(&'a mut [f64]);
-
-/// [`Moves::Test`]: the buffer and the bound (m^2), broadcast.
-struct Test<'a>(&'a [f64], __m256d);
-
-impl<'a> Test<'a> {
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn new(buffer: &'a [f64], bound: f64) -> Self {
-        Self(buffer, _mm256_set1_pd(bound))
-    }
-}
-
-impl Drift for Keep<'_> {
-    #[inline(always)]
-    unsafe fn record(&mut self, at: usize, d2: __m256d, _: &mut __m256d) {
-        // SAFETY: the caller's bounds and CPU.
-        unsafe { _mm256_storeu_pd(self.0.as_mut_ptr().add(at), d2) }
-    }
-}
-
-impl Drift for Test<'_> {
-    #[inline(always)]
-    unsafe fn record(&mut self, at: usize, d2: __m256d, moved: &mut __m256d) {
-        // SAFETY: the caller's bounds and CPU.
-        unsafe {
-            let sum = _mm256_add_pd(_mm256_loadu_pd(self.0.as_ptr().add(at)), d2);
-            // `!(sum <= bound)`: also true for NaN, as in the scalar test.
-            let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, self.1);
-            *moved = _mm256_or_pd(*moved, past);
-        }
-    }
 }
 
 /// The constants of one pass.
@@ -190,6 +139,8 @@ struct Pass {
     c: Coefficients,
     /// The bias of the `r_2` target (m; read only where there is one).
     bias: __m256d,
+    /// The bound of the tested moves (m^2; read only where they are tested).
+    bound: __m256d,
 }
 
 impl Pass {
@@ -201,12 +152,12 @@ impl Pass {
     /// The CPU runs AVX2 (this is inlined into [`correct_predict`], compiled for it);
     /// `i + 4 G` is at most the length of every slice and of the arrays behind `p`.
     #[inline(always)]
-    unsafe fn vectors<const G: usize, D: Drift, const BIAS: bool>(
+    unsafe fn vectors<const G: usize, const TEST: bool, const BIAS: bool>(
         &self,
         p: [*mut f64; 6],
         (f, h): (&[f64], &[f64]),
         reference: &[f64],
-        drift: &mut D,
+        dx2: &mut [f64],
         i: usize,
         mut moved: __m256d,
     ) -> __m256d {
@@ -258,7 +209,16 @@ impl Pass {
                     _mm256_storeu_pd(p[k].add(at(u)), *value);
                 }
                 let d = _mm256_sub_pd(values[0], _mm256_loadu_pd(reference.as_ptr().add(at(u))));
-                drift.record(at(u), _mm256_mul_pd(d, d), &mut moved);
+                let d2 = _mm256_mul_pd(d, d);
+                let buffer = dx2.as_mut_ptr().add(at(u));
+                if TEST {
+                    let sum = _mm256_add_pd(_mm256_loadu_pd(buffer), d2);
+                    // `!(sum <= bound)`: also true for NaN, as in the scalar test.
+                    let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, self.bound);
+                    moved = _mm256_or_pd(moved, past);
+                } else {
+                    _mm256_storeu_pd(buffer, d2);
+                }
             }
         }
         moved
