@@ -109,8 +109,12 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
     // In floating point: no scene, however long, overflows the count.
     let cycles = protocol.transient_cycles as f64 + protocol.average_cycles as f64;
     let steps = cycles * r.steps_per_cycle as f64;
-    let need =
-        beltsim_physics::resources::estimate(&model, &protocol, r.dt_s, r.steps_per_cycle as f64);
+    let need = beltsim_physics::resources::estimate(
+        &model,
+        &protocol,
+        r.settle_dt_s,
+        r.steps_per_cycle as f64,
+    );
     println!(
         "integrator       {} dt = {:.6e} s ({} steps per cycle, {:.1} steps per shortest contact)",
         r.scheme.name(),
@@ -129,9 +133,11 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
         i.belt_speed_m_s.max(i.drop_speed_m_s), i.overlap, i.limit, i.max_speed_m_s
     );
     println!(
-        "protocol         settle < {:.3e} m^2/s^2 (at most {} s), {} + {} cycles = {:.0} steps shaking",
+        "protocol         settle < {:.3e} m^2/s^2 (at most {} s, steps of {} dt = {:.6e} s), {} + {} cycles = {:.0} steps shaking",
         protocol.settle_threshold_m2_s2,
         protocol.settle_max_s,
+        r.settle_dt_multiple,
+        r.settle_dt_s,
         protocol.transient_cycles,
         protocol.average_cycles,
         steps

@@ -25,8 +25,9 @@ use crate::envelope;
 use crate::record::record_path;
 pub use crate::record::AttemptStart;
 
-/// Format version of the checkpoints (1: the first).
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// Format version of the checkpoints (1: the first; 2: settling's cursor keeps the last mean
+/// squared velocity, and a settling state is at settling's time step).
+pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// The build that writes checkpoints: another version's may lay out the state differently.
 pub const BUILD: &str = env!("CARGO_PKG_VERSION");

@@ -203,6 +203,19 @@ pub enum TimeStep {
     Seconds(Real),
 }
 
+/// Time step of settling, a whole multiple of the run's: the belt rests while the bed settles,
+/// so nothing ties that step to the belt's cycle, and the settled bed is a starting point that
+/// the transient cycles forget (the shaking phase always runs at the run's step).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SettleStep {
+    /// The largest multiple within `auto_stability_fraction` of the stability bound, and at
+    /// least 1 (the default; at the paper's scene 1 at 20 Hz, 2 at 40 Hz, 4 at 80 Hz).
+    Auto,
+    /// This multiple (at least 1; 1 settles at the run's step).
+    Multiple(u64),
+}
+
 /// What to record besides the profiles.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Recording {
@@ -272,8 +285,11 @@ pub struct Protocol {
     pub time_step: TimeStep,
     /// Steps per shortest contact for [`TimeStep::Auto`] (default 50).
     pub steps_per_contact: Real,
-    /// Fraction of the stability bound that [`TimeStep::Auto`] may use (default 0.5).
+    /// Fraction of the stability bound that [`TimeStep::Auto`] and [`SettleStep::Auto`] may
+    /// use (default 0.5).
     pub auto_stability_fraction: Real,
+    /// Time step of settling (default [`SettleStep::Auto`]).
+    pub settle_step: SettleStep,
     /// Random seed: placement and diameters.
     pub seed: u64,
     /// How the diameters are drawn (default [`SizeDraw::Independent`]).
@@ -335,7 +351,8 @@ impl Model {
 }
 
 impl Protocol {
-    /// The paper's protocol (MODEL.md defaults): Gear 6-value, dt = 1/(2000 f), settle below
+    /// The paper's protocol (MODEL.md defaults): Gear 6-value, dt = 1/(2000 f) (settling at the
+    /// largest multiple of it within half the stability bound), settle below
     /// 1e-4 g`<d>` (m^2/s^2) within 5 s, 45 transient and 45 averaged cycles (9e4 steps each),
     /// blocks of one cycle, 100 samples per cycle, skin 0.4 `<d>`, bins of `<d>` up to 30 `<d>`,
     /// no trajectory, one snapshot.
@@ -346,6 +363,7 @@ impl Protocol {
             time_step: TimeStep::Paper,
             steps_per_contact: 50.0,
             auto_stability_fraction: 0.5,
+            settle_step: SettleStep::Auto,
             seed: 1,
             size_draw: SizeDraw::Independent,
             settle_threshold_m2_s2: 1e-4 * model.gravity_m_s2 * d,

@@ -23,12 +23,17 @@ pub struct Resources {
     pub lattice_columns: f64,
 }
 
-/// Estimate the cost of a run of `model` and `protocol` at step `dt_s` with `steps_per_cycle`
-/// steps per belt cycle.
-pub fn estimate(model: &Model, protocol: &Protocol, dt_s: f64, steps_per_cycle: f64) -> Resources {
+/// Estimate the cost of a run of `model` and `protocol` that settles at step `settle_dt_s` (s)
+/// and shakes with `steps_per_cycle` steps per belt cycle.
+pub fn estimate(
+    model: &Model,
+    protocol: &Protocol,
+    settle_dt_s: f64,
+    steps_per_cycle: f64,
+) -> Resources {
     let n = model.count as f64;
     let cycles = protocol.transient_cycles as f64 + protocol.average_cycles as f64;
-    let settle_steps = (protocol.settle_max_s / dt_s).ceil();
+    let settle_steps = (protocol.settle_max_s / settle_dt_s).ceil();
     let steps = settle_steps + cycles * steps_per_cycle;
     let pitch = LATTICE_PITCH * model.diameter_max_m;
     let lattice_columns = (model.width_m / pitch).floor();

@@ -53,7 +53,7 @@ pub struct Simulation {
     stability: StabilityReport,
     /// Step-loop variant in use.
     variant: Variant,
-    /// Time step (s).
+    /// Time step now (s): the run's, or settling's while the bed settles.
     dt: f64,
     /// Steps per belt cycle (the cycle is a whole number of steps).
     steps_per_cycle: u64,
@@ -243,7 +243,8 @@ impl Simulation {
     pub fn n(&self) -> usize {
         self.id.len()
     }
-    /// Time step (s).
+    /// Time step now (s): the run's (`stability().dt_s`), or settling's
+    /// (`stability().settle_dt_s`) while [`Simulation::settle`] or a [`crate::Run`] settles.
     pub fn dt(&self) -> f64 {
         self.dt
     }
@@ -418,8 +419,41 @@ impl Simulation {
         (b.amplitude_x_m * s, b.amplitude_z_m * s)
     }
 
-    /// Start the belt: the shaking phase begins at t = 0 (phase 0 of eq. 1).
+    /// Change the time step to `dt` (s), if it is another: the scaled derivatives
+    /// `r_k = dt^k / k! d^k r / dt^k` of every disc are multiplied by `(dt / dt_before)^k`,
+    /// the same motion at the new step. Returns whether it changed.
+    fn rescale_time_step(&mut self, dt: f64) -> bool {
+        if dt == self.dt {
+            return false;
+        }
+        let ratio = dt / self.dt;
+        let values = crate::integrator::values(self.variant.scheme);
+        for axis in [&mut self.xs, &mut self.zs] {
+            let mut factor = 1.0;
+            for r in &mut axis.r[1..values] {
+                factor *= ratio;
+                r.iter_mut().for_each(|v| *v *= factor);
+            }
+        }
+        self.set_time_step_constants(dt);
+        true
+    }
+
+    /// The constants that follow from the time step, for `dt` (s); the state is left as it is.
+    pub(super) fn set_time_step_constants(&mut self, dt: f64) {
+        self.dt = dt;
+        for (h, m) in self.half_dt2_over_mass.iter_mut().zip(&self.mass) {
+            *h = 0.5 * dt * dt / m;
+        }
+        let c = &self.model.contact;
+        self.force_params.damping_normal_over_dt = c.damping_normal_per_s / dt;
+        self.force_params.damping_shear_over_dt = c.damping_shear_per_s / dt;
+    }
+
+    /// Start the belt: the shaking phase begins at t = 0 (phase 0 of eq. 1), at the run's time
+    /// step.
     pub fn start_shaking(&mut self) {
+        self.rescale_time_step(self.stability.dt_s);
         self.phase = Phase::Shake;
         self.belt_on = true;
         self.step = 0;

@@ -13,7 +13,7 @@ use nalgebra::{DMatrix, Matrix3, Matrix5, Matrix6};
 use serde::Serialize;
 
 use crate::integrator::{correct_one, predict_one, values};
-use crate::model::{effective_mass, Model, Protocol, Scheme, TimeStep, LATTICE_PITCH};
+use crate::model::{effective_mass, Model, Protocol, Scheme, SettleStep, TimeStep, LATTICE_PITCH};
 
 mod verdict;
 
@@ -193,6 +193,10 @@ pub struct StabilityReport {
     pub dt_s: f64,
     /// Steps per belt cycle at that step.
     pub steps_per_cycle: u64,
+    /// Settling's time step, a whole multiple of `dt_s` ([`crate::SettleStep`]).
+    pub settle_dt_multiple: u64,
+    /// Settling's time step, `settle_dt_multiple dt_s` (s).
+    pub settle_dt_s: f64,
     /// Smallest of the cases' bounds (s).
     pub max_stable_dt_s: f64,
     /// The case that sets it.
@@ -440,6 +444,8 @@ pub struct Refusal {
 pub enum RefusalKind {
     /// The time step is past the stability bound of a contact.
     TimeStep,
+    /// Settling's time step is past the stability bound of a contact.
+    SettleTimeStep,
     /// The contacts are too soft for the scene's fastest impact ([`ImpactEstimate`]).
     Impact,
 }
@@ -478,6 +484,19 @@ impl std::fmt::Display for Refusal {
                 } else {
                     "drive (smaller f, A_z or A_x)"
                 }
+            );
+        }
+        if self.kind == RefusalKind::SettleTimeStep {
+            return write!(
+                f,
+                "settling's time step {} x dt = {:.4e} s is past the {} stability bound {:.4e} s \
+                 of the contact '{}': use a multiple of at most {}, or \"auto\"",
+                r.settle_dt_multiple,
+                r.settle_dt_s,
+                r.scheme.name(),
+                r.max_stable_dt_s,
+                r.limiting_case,
+                ((r.max_stable_dt_s / r.dt_s).floor() as u64).max(1)
             );
         }
         let case = r.cases.iter().find(|c| c.name == r.limiting_case);
@@ -593,6 +612,17 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
         }
     };
     let dt_s = period / steps_per_cycle as f64;
+    let settle_dt_multiple = match protocol.settle_step {
+        SettleStep::Multiple(k) => k.max(1),
+        // `max(1.0)` before the cast: a bound below dt, or none (NaN), settles at dt.
+        SettleStep::Auto if max_dt.is_finite() => {
+            (protocol.auto_stability_fraction * max_dt / dt_s)
+                .floor()
+                .max(1.0) as u64
+        }
+        SettleStep::Auto => 1,
+    };
+    let settle_dt_s = settle_dt_multiple as f64 * dt_s;
     let report = StabilityReport {
         scheme,
         coordination,
@@ -600,6 +630,8 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
         cases,
         dt_s,
         steps_per_cycle,
+        settle_dt_multiple,
+        settle_dt_s,
         max_stable_dt_s: max_dt,
         limiting_case,
         shortest_contact_s,
@@ -612,6 +644,13 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
         return Err(Refusal {
             report: Box::new(report),
             kind: RefusalKind::TimeStep,
+        });
+    }
+    // A multiple asked for (auto stays within the bound, or at dt, which passed above).
+    if protocol.guards.check_stability && settle_dt_multiple > 1 && settle_dt_s > max_dt {
+        return Err(Refusal {
+            report: Box::new(report),
+            kind: RefusalKind::SettleTimeStep,
         });
     }
     if protocol.guards.check_stability && !(report.impact.overlap <= report.impact.limit) {

@@ -4,7 +4,7 @@
 use beltsim_physics as phys;
 
 use crate::schema::{
-    DampingUnits, DtName, DtSpec, ObstacleMass, Scene, SchemeSpec, SizeDraw, WallMass,
+    DampingUnits, DtName, DtSpec, ObstacleMass, Scene, SchemeSpec, SettleDtSpec, SizeDraw, WallMass,
 };
 
 impl Scene {
@@ -80,6 +80,10 @@ impl Scene {
             },
             steps_per_contact: integrator.steps_per_contact,
             auto_stability_fraction: integrator.auto_stability_fraction,
+            settle_step: match integrator.settle_dt_multiple {
+                SettleDtSpec::Multiple(k) => phys::SettleStep::Multiple(k),
+                SettleDtSpec::Named(_) => phys::SettleStep::Auto,
+            },
             seed: protocol_spec.seed,
             size_draw: match p.size_draw {
                 SizeDraw::Independent => phys::SizeDraw::Independent,

@@ -29,5 +29,5 @@ pub use overrides::apply_override;
 pub use schema::{
     BeltSpec, BoxSpec, ContactSpec, DampingUnits, DtName, DtSpec, GuardSpec, IntegratorSpec,
     LimitSpec, Meta, ObstacleMass, ObstacleSpec, OutputSpec, Particles, ProtocolSpec, Scene,
-    SchemeSpec, SizeDraw, WallMass,
+    SchemeSpec, SettleDtName, SettleDtSpec, SizeDraw, WallMass,
 };

@@ -214,6 +214,24 @@ pub enum DtName {
     Auto,
 }
 
+/// `settle_dt_multiple`: a whole number of the run's time steps, or "auto".
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SettleDtSpec {
+    /// This multiple (at least 1).
+    Multiple(u64),
+    /// "auto".
+    Named(SettleDtName),
+}
+
+/// Named settling steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SettleDtName {
+    /// The largest multiple within `auto_stability_fraction` of the stability bound (at least 1).
+    Auto,
+}
+
 /// `[integrator]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -225,8 +243,13 @@ pub struct IntegratorSpec {
     pub dt_s: DtSpec,
     /// Steps per shortest contact that "auto" aims for (default 50).
     pub steps_per_contact: f64,
-    /// Fraction of the stability bound "auto" may use (default 0.5).
+    /// Fraction of the stability bound "auto" (of `dt_s` and of `settle_dt_multiple`) may use
+    /// (default 0.5).
     pub auto_stability_fraction: f64,
+    /// Settling's time step as a whole multiple of `dt_s` (the belt rests then, and the
+    /// transient forgets the settled bed): a number (1: the run's step), or "auto" (default:
+    /// the largest multiple within `auto_stability_fraction` of the stability bound, at least 1).
+    pub settle_dt_multiple: SettleDtSpec,
     /// Contacts adding up along one line in the stability check (default 2).
     pub coordination: f64,
     /// Dashpots adding up on one disc in the pure-damping bound of the stability check
@@ -243,6 +266,7 @@ impl Default for IntegratorSpec {
             dt_s: DtSpec::Named(DtName::Paper),
             steps_per_contact: 50.0,
             auto_stability_fraction: 0.5,
+            settle_dt_multiple: SettleDtSpec::Named(SettleDtName::Auto),
             coordination: phys::Guards::default().coordination,
             damping_coordination: phys::Guards::default().damping_coordination,
             check_stability: true,

@@ -4,7 +4,7 @@
 use beltsim_physics as phys;
 
 use crate::error::SceneError;
-use crate::schema::{DtSpec, Scene};
+use crate::schema::{DtSpec, Scene, SettleDtSpec};
 
 impl Scene {
     /// Check every value; the first problem found is returned with its key.
@@ -89,6 +89,12 @@ impl Scene {
         let integrator = &self.integrator;
         if let DtSpec::Seconds(s) = integrator.dt_s {
             positive("integrator.dt_s", s)?;
+        }
+        if integrator.settle_dt_multiple == SettleDtSpec::Multiple(0) {
+            return Err(err(
+                "integrator.settle_dt_multiple",
+                "must be a whole number of steps of at least 1, or \"auto\"".into(),
+            ));
         }
         positive("integrator.steps_per_contact", integrator.steps_per_contact)?;
         let f = integrator.auto_stability_fraction;
@@ -232,6 +238,7 @@ impl Scene {
             file: file.to_string(),
             key: match r.kind {
                 phys::stability::RefusalKind::TimeStep => "integrator.dt_s",
+                phys::stability::RefusalKind::SettleTimeStep => "integrator.settle_dt_multiple",
                 phys::stability::RefusalKind::Impact => "contact.stiffness_g_m_per_d",
             }
             .into(),
@@ -240,7 +247,7 @@ impl Scene {
         let need = phys::resources::estimate(
             &model,
             &protocol,
-            report.dt_s,
+            report.settle_dt_s,
             report.steps_per_cycle as f64,
         );
         let err = |key: &str, reason: String| SceneError {

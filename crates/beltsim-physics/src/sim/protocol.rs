@@ -82,25 +82,55 @@ pub struct RunOutput {
     pub steps: u64,
 }
 
+/// Where settling stands between two chunks: what its end test and its progress reports need.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub(super) struct SettleCursor {
+    /// Settling steps since the last progress report.
+    since_report: u64,
+    /// Mean squared velocity per disc at the last test (at the start: the discs' own, 0 for a
+    /// bed placed at rest) (m^2/s^2).
+    last_mean_sq_velocity_m2_s2: f64,
+}
+
 impl Simulation {
-    /// Let the discs fall with the belt at rest until the mean squared velocity per disc is
-    /// below the threshold, or the time limit is reached.
+    /// Let the discs fall with the belt at rest, at settling's time step
+    /// ([`crate::SettleStep`]), until the mean squared velocity per disc is below the threshold
+    /// and no longer rising, or the time limit is reached.
     pub fn settle(&mut self, observer: &mut dyn FnMut(Event<'_>)) -> Result<SettleOutcome, Abort> {
-        self.phase = Phase::Settle;
-        self.belt_on = false;
-        let mut since_report = 0;
+        let mut cursor = self.begin_settling();
         loop {
-            if let Some(outcome) = self.settle_until_report(&mut since_report, observer)? {
+            if let Some(outcome) = self.settle_until_report(&mut cursor, observer)? {
                 return Ok(outcome);
             }
         }
     }
 
-    /// Settle in chunks of a sampling interval until a progress report is due (about once per
-    /// belt cycle; `None`, a point where a run can be checkpointed) or settling has ended.
+    /// Enter the settling phase: the belt at rest, settling's time step; returns the cursor of
+    /// its start.
+    pub(super) fn begin_settling(&mut self) -> SettleCursor {
+        self.phase = Phase::Settle;
+        self.belt_on = false;
+        if self.rescale_time_step(self.stability.settle_dt_s) {
+            self.reset_ledger();
+        }
+        SettleCursor {
+            since_report: 0,
+            last_mean_sq_velocity_m2_s2: self.mean_sq_velocity(),
+        }
+    }
+
+    /// Settle in chunks of a sampling interval's steps until a progress report is due (every
+    /// belt cycle's steps; `None`, a point where a run can be checkpointed) or settling has
+    /// ended.
+    ///
+    /// The bed has settled when, after a chunk, the mean squared velocity per disc is below the
+    /// threshold and not above its value after the chunk before: discs released at rest from
+    /// the placement lattice speed up as they fall (`<v^2> = (g t)^2`, below 1e-6 m^2/s^2 for
+    /// the first 0.1 ms at g = 10 m/s^2), and a test of the threshold alone would stop them in
+    /// the air where a chunk is shorter than that (above 100 Hz at the run's step).
     pub(super) fn settle_until_report(
         &mut self,
-        since_report: &mut u64,
+        cursor: &mut SettleCursor,
         observer: &mut dyn FnMut(Event<'_>),
     ) -> Result<Option<SettleOutcome>, Abort> {
         let chunk = (self.steps_per_cycle / self.protocol.samples_per_cycle.max(1)).max(1);
@@ -109,10 +139,10 @@ impl Simulation {
             self.advance(chunk)?;
             self.check()?;
             let mean_sq_velocity = self.mean_sq_velocity();
-            *since_report += chunk;
-            let report = *since_report >= self.steps_per_cycle;
+            cursor.since_report += chunk;
+            let report = cursor.since_report >= self.steps_per_cycle;
             if report {
-                *since_report = 0;
+                cursor.since_report = 0;
                 observer(Event::Progress(&Progress {
                     phase: Phase::Settle,
                     cycle: 0,
@@ -121,7 +151,9 @@ impl Simulation {
                     mean_sq_velocity_m2_s2: mean_sq_velocity,
                 }));
             }
-            let settled = mean_sq_velocity < self.protocol.settle_threshold_m2_s2;
+            let settled = mean_sq_velocity < self.protocol.settle_threshold_m2_s2
+                && mean_sq_velocity <= cursor.last_mean_sq_velocity_m2_s2;
+            cursor.last_mean_sq_velocity_m2_s2 = mean_sq_velocity;
             if settled || self.step >= max_steps {
                 return Ok(Some(SettleOutcome {
                     settled,

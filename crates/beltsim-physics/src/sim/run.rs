@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::protocol::{Event, Progress, RunOutput, SettleOutcome};
+use super::protocol::{Event, Progress, RunOutput, SettleCursor, SettleOutcome};
 use super::state::SimState;
 use super::Simulation;
 use crate::error::{Abort, Phase};
@@ -40,8 +40,8 @@ pub enum Stage {
 pub struct RunState {
     /// Where the run is.
     stage: Stage,
-    /// Settling steps since the last progress report.
-    since_report: u64,
+    /// Where settling stands.
+    settling: SettleCursor,
     /// How settling ended (once it has).
     settle: Option<SettleOutcome>,
     /// Samples of the shaking phase.
@@ -93,13 +93,12 @@ pub struct Run {
 impl Run {
     /// A run about to settle, from a freshly set-up simulation.
     pub fn new(mut sim: Simulation) -> Self {
-        sim.phase = Phase::Settle;
-        sim.belt_on = false;
+        let settling = sim.begin_settling();
         Self {
             sim,
             state: RunState {
                 stage: Stage::Settling { step: 0 },
-                since_report: 0,
+                settling,
                 settle: None,
                 series: Series::default(),
                 blocks: Vec::new(),
@@ -124,6 +123,11 @@ impl Run {
             Stage::Shaking { .. } if !sim.belt_on => {
                 return Err("a shaking stage with the belt at rest".into());
             }
+            Stage::Settling { .. } if sim.belt_on => {
+                return Err("a settling stage with the belt moving".into());
+            }
+            // The state was saved at settling's time step.
+            Stage::Settling { .. } => sim.set_time_step_constants(sim.stability.settle_dt_s),
             _ => {}
         }
         Ok(Self {
@@ -166,7 +170,7 @@ impl Run {
         match self.state.stage {
             Stage::Settling { .. } => {
                 let sim = &mut self.sim;
-                match sim.settle_until_report(&mut self.state.since_report, observer)? {
+                match sim.settle_until_report(&mut self.state.settling, observer)? {
                     None => self.state.stage = Stage::Settling { step: sim.step },
                     Some(outcome) => {
                         self.state.settle = Some(outcome);

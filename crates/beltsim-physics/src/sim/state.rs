@@ -1,9 +1,10 @@
 //! The mutable state of a [`Simulation`], as a value: what a checkpoint keeps so that a run
 //! continued from it gives the same bits as the run that was not interrupted.
 //!
-//! The immutable part (model, protocol, stability analysis, time step, force constants) is not
+//! The immutable part (model, protocol, stability analysis, time steps, force constants) is not
 //! kept: a restart builds it again from the scene, and the caller checks that the checkpoint
-//! belongs to that scene. Nor are the per-disc constants that follow from the diameters (radii,
+//! belongs to that scene. Which of the two time steps the state is at follows from the run's
+//! stage (settling's while it settles, the run's after), which [`crate::Run::resume`] applies. Nor are the per-disc constants that follow from the diameters (radii,
 //! masses and the like): the restart has them, and only their storage order (`id`) is kept.
 //! Nothing random is drawn after setup (the generator only places the discs), so no generator
 //! state is needed.

@@ -1,0 +1,122 @@
+//! Settling: its time step (a whole multiple of the run's, checked against the stability
+//! bound), the exact change of step at either end of it, and its end test.
+
+mod common;
+
+use beltsim_physics::stability::{self, RefusalKind};
+use beltsim_physics::*;
+use common::disc;
+
+fn paper_at(f: f64) -> (Model, Protocol) {
+    let mut m = Model::paper();
+    m.belt.frequency_hz = f;
+    let p = Protocol::paper(&m);
+    (m, p)
+}
+
+/// "auto": the largest multiple of dt = 1/(2000 f) within half the paper scene's stability
+/// bound, 5.2119e-5 s (`beltsim check`): 2.6e-5 s is 1.04 dt at 20 Hz, 2.08 dt at 40 Hz and
+/// 4.17 dt at 80 Hz.
+#[test]
+fn auto_settles_at_the_largest_multiple_within_half_the_bound() {
+    for (f, k) in [(20.0, 1), (40.0, 2), (80.0, 4)] {
+        let (m, p) = paper_at(f);
+        let r = stability::analyze(&m, &p).expect("stable");
+        assert!(
+            (r.max_stable_dt_s - 5.2119e-5).abs() < 1e-8,
+            "{}",
+            r.max_stable_dt_s
+        );
+        assert_eq!(r.settle_dt_multiple, k, "at {f} Hz");
+        assert_eq!(r.settle_dt_s, k as f64 * r.dt_s);
+        assert_eq!(r.dt_s, 1.0 / (2000.0 * f));
+    }
+}
+
+/// A multiple asked for is checked against the bound: 4 dt = 5.0e-5 s at 40 Hz is within it,
+/// 5 dt = 6.25e-5 s is past it and refused (unless the check is off); 1 settles at dt.
+#[test]
+fn a_multiple_past_the_bound_is_refused() {
+    let (m, mut p) = paper_at(40.0);
+    p.settle_step = SettleStep::Multiple(4);
+    let r = stability::analyze(&m, &p).expect("4 dt is stable");
+    assert_eq!(r.settle_dt_s, 5.0e-5);
+    p.settle_step = SettleStep::Multiple(5);
+    let e = stability::analyze(&m, &p).expect_err("5 dt is past the bound");
+    assert_eq!(e.kind, RefusalKind::SettleTimeStep);
+    let msg = e.to_string();
+    assert!(msg.contains("at most 4"), "{msg}");
+    assert!(Simulation::new(m.clone(), p.clone()).is_err());
+    p.guards.check_stability = false;
+    assert_eq!(
+        stability::analyze(&m, &p)
+            .expect("unchecked")
+            .settle_dt_multiple,
+        5
+    );
+    p.settle_step = SettleStep::Multiple(1);
+    p.guards.check_stability = true;
+    let r = stability::analyze(&m, &p).expect("dt");
+    assert_eq!(r.settle_dt_s, r.dt_s);
+}
+
+/// A disc in free fall, far from the belt, through settling at 3 dt and shaking at dt: the
+/// Gear 6-value predictor is exact for a parabola, so z = z0 - g t^2 / 2 and v = -g t hold to
+/// rounding across both changes of step (the scaled derivatives rescaled by 3^k and 3^-k).
+#[test]
+fn free_fall_is_exact_across_the_change_of_step() {
+    let (m, mut p) = paper_at(40.0);
+    p.settle_step = SettleStep::Multiple(3);
+    p.settle_threshold_m2_s2 = 0.0; // never settles: falls for settle_max_s
+    p.settle_max_s = 0.01;
+    let z0 = 0.5;
+    let mut sim =
+        Simulation::from_discs(m.clone(), p, &[disc(1e-3, 0.01, z0, 0.0, 0.0)]).expect("setup");
+    let dt = sim.dt();
+    let out = sim.settle(&mut |_| {}).expect("settle");
+    assert!(!out.settled);
+    assert_eq!(sim.dt(), 3.0 * dt);
+    assert!((out.time_s - out.steps as f64 * 3.0 * dt).abs() < 1e-15);
+    let g = m.gravity_m_s2;
+    let check = |sim: &Simulation, t: f64| {
+        let (z, v) = (sim.position(0).1, sim.velocity(0).1);
+        let (z_exact, v_exact) = (z0 - 0.5 * g * t * t, -g * t);
+        assert!(
+            (z - z_exact).abs() < 1e-12,
+            "z {z} against {z_exact} at t = {t}"
+        );
+        assert!(
+            (v - v_exact).abs() < 1e-11,
+            "v {v} against {v_exact} at t = {t}"
+        );
+    };
+    check(&sim, out.time_s);
+    sim.start_shaking();
+    assert_eq!(sim.dt(), dt);
+    sim.advance(1000).expect("fall");
+    check(&sim, out.time_s + 1000.0 * dt);
+}
+
+/// Discs released at rest from the placement lattice speed up as they fall: with a test after
+/// every step (2000 samples per cycle at 40 Hz, 25 us of settling), `<v^2>` is below the
+/// threshold (1e-6 m^2/s^2) for the first 0.1 ms, and a test of the threshold alone ended
+/// settling after one step, the bed in the air. The bed falls and comes to rest first (the
+/// default sampling settles in 0.21 s).
+#[test]
+fn a_released_bed_settles_on_the_belt_not_in_the_air() {
+    let (m, mut p) = paper_at(40.0);
+    p.samples_per_cycle = 2000;
+    let mut sim = Simulation::new(m.clone(), p.clone()).expect("setup");
+    let out = sim.settle(&mut |_| {}).expect("settle");
+    assert!(out.settled);
+    assert!(out.mean_sq_velocity_m2_s2 < p.settle_threshold_m2_s2);
+    assert!(out.time_s > 0.1, "settled after {} s", out.time_s);
+    // On the belt: the lowest disc touches it (z <= its radius, to the overlap guard).
+    let lowest = (0..sim.n())
+        .map(|i| sim.position(i).1 - 0.5 * sim.diameter(i))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest < 0.0 && lowest > -0.5e-3,
+        "lowest disc's bottom at {lowest} m"
+    );
+}
