@@ -194,9 +194,19 @@ pub enum SchemeSpec {
     Verlet,
 }
 
+/// A time step as the scene file writes it: a number or a name (read into [`DtSpec`] and
+/// [`SettleDtSpec`], which say what else they accept).
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum StepValue {
+    Whole(i64),
+    Number(f64),
+    Name(String),
+}
+
 /// `dt_s`: a number of seconds, "paper" or "auto".
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, try_from = "StepValue")]
 pub enum DtSpec {
     /// Seconds.
     Seconds(f64),
@@ -214,9 +224,24 @@ pub enum DtName {
     Auto,
 }
 
+impl TryFrom<StepValue> for DtSpec {
+    type Error = String;
+    fn try_from(v: StepValue) -> Result<Self, String> {
+        match v {
+            StepValue::Whole(w) => Ok(Self::Seconds(w as f64)),
+            StepValue::Number(x) => Ok(Self::Seconds(x)),
+            StepValue::Name(n) if n == "paper" => Ok(Self::Named(DtName::Paper)),
+            StepValue::Name(n) if n == "auto" => Ok(Self::Named(DtName::Auto)),
+            StepValue::Name(n) => Err(format!(
+                "expected a number of seconds, \"paper\" or \"auto\", got \"{n}\""
+            )),
+        }
+    }
+}
+
 /// `settle_dt_multiple`: a whole number of the run's time steps, or "auto".
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, try_from = "StepValue")]
 pub enum SettleDtSpec {
     /// This multiple (at least 1).
     Multiple(u64),
@@ -230,6 +255,20 @@ pub enum SettleDtSpec {
 pub enum SettleDtName {
     /// The largest multiple within `auto_stability_fraction` of the stability bound (at least 1).
     Auto,
+}
+
+impl TryFrom<StepValue> for SettleDtSpec {
+    type Error = String;
+    fn try_from(v: StepValue) -> Result<Self, String> {
+        let expected = "expected a whole number of steps (at least 1) or \"auto\"";
+        match v {
+            StepValue::Whole(w) if w >= 1 => Ok(Self::Multiple(w as u64)),
+            StepValue::Name(n) if n == "auto" => Ok(Self::Named(SettleDtName::Auto)),
+            StepValue::Whole(w) => Err(format!("{expected}, got {w}")),
+            StepValue::Number(x) => Err(format!("{expected}, got {x}")),
+            StepValue::Name(n) => Err(format!("{expected}, got \"{n}\"")),
+        }
+    }
 }
 
 /// `[integrator]`.

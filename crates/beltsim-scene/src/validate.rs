@@ -4,7 +4,7 @@
 use beltsim_physics as phys;
 
 use crate::error::SceneError;
-use crate::schema::{DtSpec, Scene, SettleDtSpec};
+use crate::schema::{DtSpec, Scene};
 
 impl Scene {
     /// Check every value; the first problem found is returned with its key.
@@ -89,12 +89,6 @@ impl Scene {
         let integrator = &self.integrator;
         if let DtSpec::Seconds(s) = integrator.dt_s {
             positive("integrator.dt_s", s)?;
-        }
-        if integrator.settle_dt_multiple == SettleDtSpec::Multiple(0) {
-            return Err(err(
-                "integrator.settle_dt_multiple",
-                "must be a whole number of steps of at least 1, or \"auto\"".into(),
-            ));
         }
         positive("integrator.steps_per_contact", integrator.steps_per_contact)?;
         let f = integrator.auto_stability_fraction;
