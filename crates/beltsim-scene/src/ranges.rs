@@ -5,7 +5,7 @@
 //! table.
 
 use crate::error::SceneError;
-use crate::schema::{DtSpec, Scene};
+use crate::schema::{DtSpec, Scene, SettleDtSpec};
 
 /// One key's valid range `[min, max]` (`min` excluded where `min_open`).
 #[derive(Clone, Copy, Debug)]
@@ -105,6 +105,17 @@ pub const RANGES: &[Range] = &[
         |s| match s.integrator.dt_s {
             DtSpec::Seconds(v) => Some(v),
             DtSpec::Named(_) => None,
+        }
+    ),
+    range!(
+        "integrator.settle_dt_multiple",
+        1.0,
+        false,
+        1e6,
+        "steps",
+        |s| match s.integrator.settle_dt_multiple {
+            SettleDtSpec::Multiple(k) => Some(k as f64),
+            SettleDtSpec::Named(_) => None,
         }
     ),
     range!(

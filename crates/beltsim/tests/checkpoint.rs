@@ -22,7 +22,7 @@ use common::*;
 const TRANSIENT: u64 = 10;
 
 /// Two seeds of 1000 discs (L = 100 `<d>`): settling for its whole 0.5 s (the threshold is out of
-/// reach), 10 transient and 30 averaged cycles in blocks of 3, trajectories and two snapshots;
+/// reach; 20000 steps of 2 dt), 10 transient and 30 averaged cycles in blocks of 3, trajectories and two snapshots;
 /// a checkpoint every 20 ms. About 2.5 s per run.
 fn study_file(dir: &Path) -> PathBuf {
     let scene = root().join("configs/paper/scenes/default.toml");
@@ -173,12 +173,14 @@ fn a_worker_killed_anywhere_in_its_run_continues_to_the_same_record() {
         );
         assert!(a[k].from_step > a[k - 1].from_step, "{a:?}");
     }
-    // The last attempt simulated the steps after its checkpoint, not the whole run.
+    // The last attempt simulated the steps after its checkpoint, inside the averaging window,
+    // not the whole run: settling's and the transient's steps were not taken again.
     let total = rec.output.steps;
+    let window_start = rec.output.settle.steps + TRANSIENT * rec.output.steps_per_cycle;
     let simulated = total - a[4].from_step;
     assert!(
-        simulated < total / 2,
-        "the last attempt took {simulated} of {total} steps"
+        a[4].from_step > window_start && simulated < total - window_start,
+        "the last attempt took {simulated} of {total} steps (the window starts at {window_start})"
     );
     // results.json says it too; the checkpoint and the log are gone with the record.
     let res = results_json(&out);
