@@ -109,12 +109,7 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
     // In floating point: no scene, however long, overflows the count.
     let cycles = protocol.transient_cycles as f64 + protocol.average_cycles as f64;
     let steps = cycles * r.steps_per_cycle as f64;
-    let need = beltsim_physics::resources::estimate(
-        &model,
-        &protocol,
-        r.settle_dt_s,
-        r.steps_per_cycle as f64,
-    );
+    let need = beltsim_physics::resources::estimate(&model, &protocol, &r);
     println!(
         "integrator       {} dt = {:.6e} s ({} steps per cycle, {:.1} steps per shortest contact)",
         r.scheme.name(),

@@ -3,6 +3,7 @@
 //! layer compares them with the machine and with documented bounds.
 
 use crate::model::{Model, Protocol, LATTICE_PITCH};
+use crate::stability::StabilityReport;
 
 /// Bytes of state per disc, with room to spare: positions and velocities with all scaled
 /// derivatives on both axes, radius, masses, cell and neighbour-list entries, scratch.
@@ -23,17 +24,13 @@ pub struct Resources {
     pub lattice_columns: f64,
 }
 
-/// Estimate the cost of a run of `model` and `protocol` that settles at step `settle_dt_s` (s)
-/// and shakes with `steps_per_cycle` steps per belt cycle.
-pub fn estimate(
-    model: &Model,
-    protocol: &Protocol,
-    settle_dt_s: f64,
-    steps_per_cycle: f64,
-) -> Resources {
+/// Estimate the cost of a run of `model` and `protocol` at the time steps that its stability
+/// analysis `report` resolved (settling's step and the run's steps per belt cycle).
+pub fn estimate(model: &Model, protocol: &Protocol, report: &StabilityReport) -> Resources {
     let n = model.count as f64;
     let cycles = protocol.transient_cycles as f64 + protocol.average_cycles as f64;
-    let settle_steps = (protocol.settle_max_s / settle_dt_s).ceil();
+    let steps_per_cycle = report.steps_per_cycle as f64;
+    let settle_steps = (protocol.settle_max_s / report.settle_dt_s).ceil();
     let steps = settle_steps + cycles * steps_per_cycle;
     let pitch = LATTICE_PITCH * model.diameter_max_m;
     let lattice_columns = (model.width_m / pitch).floor();

@@ -172,7 +172,8 @@ impl Simulation {
             image: vec![0; n],
             radius: diameter.iter().map(|d| 0.5 * d).collect(),
             inv_diameter,
-            half_dt2_over_mass: mass.iter().map(|m| 0.5 * dt * dt / m).collect(),
+            // Filled for dt below, with the dashpots' `gamma / dt` (`set_time_step_constants`).
+            half_dt2_over_mass: Vec::with_capacity(n),
             meff_belt: mass.iter().map(|&m| effective_mass(m, wall_mass)).collect(),
             meff_obstacle: mass
                 .iter()
@@ -195,8 +196,8 @@ impl Simulation {
             },
             force_params: ForceParams {
                 stiffness: model.contact.stiffness_per_s2,
-                damping_normal_over_dt: model.contact.damping_normal_per_s / dt,
-                damping_shear_over_dt: model.contact.damping_shear_per_s / dt,
+                damping_normal_over_dt: 0.0,
+                damping_shear_over_dt: 0.0,
                 width: model.width_m,
                 half_width: 0.5 * model.width_m,
                 inv_d_mean: 1.0 / model.mean_diameter_m,
@@ -219,6 +220,7 @@ impl Simulation {
             model,
             protocol,
         };
+        sim.set_time_step_constants(dt);
         sim.rebuild_list().map_err(|a| SetupError::Invalid {
             what: "initial positions".into(),
             reason: a.to_string(),
@@ -442,9 +444,9 @@ impl Simulation {
     /// The constants that follow from the time step, for `dt` (s); the state is left as it is.
     pub(super) fn set_time_step_constants(&mut self, dt: f64) {
         self.dt = dt;
-        for (h, m) in self.half_dt2_over_mass.iter_mut().zip(&self.mass) {
-            *h = 0.5 * dt * dt / m;
-        }
+        self.half_dt2_over_mass.clear();
+        let h = self.mass.iter().map(|m| 0.5 * dt * dt / m);
+        self.half_dt2_over_mass.extend(h);
         let c = &self.model.contact;
         self.force_params.damping_normal_over_dt = c.damping_normal_per_s / dt;
         self.force_params.damping_shear_over_dt = c.damping_shear_per_s / dt;

@@ -646,8 +646,8 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
             kind: RefusalKind::TimeStep,
         });
     }
-    // A multiple asked for (auto stays within the bound, or at dt, which passed above).
-    if protocol.guards.check_stability && settle_dt_multiple > 1 && settle_dt_s > max_dt {
+    // Only a multiple asked for can be past the bound: "auto" stays within it, or at dt.
+    if protocol.guards.check_stability && settle_dt_s > max_dt {
         return Err(Refusal {
             report: Box::new(report),
             kind: RefusalKind::SettleTimeStep,

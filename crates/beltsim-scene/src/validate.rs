@@ -238,12 +238,7 @@ impl Scene {
             .into(),
             reason: r.to_string(),
         })?;
-        let need = phys::resources::estimate(
-            &model,
-            &protocol,
-            report.settle_dt_s,
-            report.steps_per_cycle as f64,
-        );
+        let need = phys::resources::estimate(&model, &protocol, &report);
         let err = |key: &str, reason: String| SceneError {
             file: file.to_string(),
             key: key.to_string(),

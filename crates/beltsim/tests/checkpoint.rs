@@ -22,8 +22,8 @@ use common::*;
 const TRANSIENT: u64 = 10;
 
 /// Two seeds of 1000 discs (L = 100 `<d>`): settling for its whole 0.5 s (the threshold is out of
-/// reach; 20000 steps of 2 dt), 10 transient and 30 averaged cycles in blocks of 3, trajectories and two snapshots;
-/// a checkpoint every 20 ms. About 2.5 s per run.
+/// reach; 20000 steps of 2 dt), 10 transient and 30 averaged cycles in blocks of 3, trajectories
+/// and two snapshots; a checkpoint every 20 ms. About 2.5 s per run.
 fn study_file(dir: &Path) -> PathBuf {
     let scene = root().join("configs/paper/scenes/default.toml");
     let text = format!(

@@ -4,8 +4,9 @@
 //! The immutable part (model, protocol, stability analysis, time steps, force constants) is not
 //! kept: a restart builds it again from the scene, and the caller checks that the checkpoint
 //! belongs to that scene. Which of the two time steps the state is at follows from the run's
-//! stage (settling's while it settles, the run's after), which [`crate::Run::resume`] applies. Nor are the per-disc constants that follow from the diameters (radii,
-//! masses and the like): the restart has them, and only their storage order (`id`) is kept.
+//! stage (settling's while it settles, the run's after), which [`crate::Run::resume`] applies.
+//! Nor are the per-disc constants that follow from the diameters (radii, masses and the like):
+//! the restart has them, and only their storage order (`id`) is kept.
 //! Nothing random is drawn after setup (the generator only places the discs), so no generator
 //! state is needed.
 
