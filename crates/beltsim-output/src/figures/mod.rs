@@ -37,12 +37,27 @@ pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
     frames(dir, plan)
 }
 
-/// Whether every point with runs has a size-adjusted estimate (three seeds or more, of more than
-/// one size draw): then the figures show the adjusted means and errors, and say so; otherwise
-/// every point is shown plain, so that one figure never mixes the two.
+/// Whether a point is drawn: at least two of its runs finished. One run has no error bar, and a
+/// bare dot among points with error bars would read as an exact value; results.csv still has it.
+fn shown(s: &PointStats) -> bool {
+    s.vx.n >= 2
+}
+
+/// The title's note of the points left out for having a single finished run ("" for none).
+fn left_out_note(stats: &[PointStats]) -> String {
+    match stats.iter().filter(|s| s.vx.n == 1).count() {
+        0 => String::new(),
+        1 => "; 1 point of one run left out".into(),
+        k => format!("; {k} points of one run left out"),
+    }
+}
+
+/// Whether every drawn point ([`shown`]) has a size-adjusted estimate (three seeds or more, of
+/// more than one size draw): then the figures show the adjusted means and errors, and say so;
+/// otherwise every point is shown plain, so that one figure never mixes the two.
 fn adjusted_everywhere(stats: &[PointStats]) -> bool {
-    let mut with_runs = stats.iter().filter(|s| s.vx.n > 0).peekable();
-    with_runs.peek().is_some() && with_runs.all(|s| s.vx_adjusted().is_some())
+    let mut drawn = stats.iter().filter(|s| shown(s)).peekable();
+    drawn.peek().is_some() && drawn.all(|s| s.vx_adjusted().is_some())
 }
 
 /// How a figure's title names its estimate (the adjusted one: `mean_cv ± sem_cv` of
@@ -85,7 +100,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     }
     let mut curves: Vec<Curve> = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
-        if s.vx.n == 0 {
+        if !shown(s) {
             continue;
         }
         let mut label = short_label(p, 1);
@@ -141,7 +156,12 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
         &title(
             plan,
             None,
-            &format!("V_x{} over {} seeds", estimate_words(adjusted), plan.seeds),
+            &format!(
+                "V_x{} over {} seeds{}",
+                estimate_words(adjusted),
+                plan.seeds,
+                left_out_note(stats)
+            ),
         ),
         &xlabel,
         &categories,
@@ -171,7 +191,7 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
                 .points
                 .iter()
                 .zip(stats)
-                .filter(|(p, s)| s.vx.n > 0 && p.panel == *panel)
+                .filter(|(p, s)| shown(s) && p.panel == *panel)
                 .take(12)
                 .map(|(p, s)| {
                     let v = if name == "rho" { &s.rho } else { &s.ux };
@@ -208,7 +228,7 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
                 &title(
                     plan,
                     panel.as_deref(),
-                    &format!("{what}{}", estimate_words(adjusted)),
+                    &format!("{what}{}{}", estimate_words(adjusted), left_out_note(stats)),
                 ),
                 "z above the belt [⟨d⟩]",
                 unit,
@@ -310,4 +330,48 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point's statistics from the V_x and realized mean diameter of each of its runs.
+    fn point(runs: &[(f64, f64)]) -> PointStats {
+        let mut s = PointStats {
+            size_expected_d: 1.0,
+            ..PointStats::default()
+        };
+        for &(vx, d) in runs {
+            s.vx.push(vx);
+            s.vx_cv.push(d, vx);
+        }
+        s
+    }
+
+    #[test]
+    fn a_point_of_one_run_is_left_out_and_does_not_make_the_figure_plain() {
+        let three = point(&[(0.10, 0.99), (0.12, 1.01), (0.11, 1.00)]);
+        let one = point(&[(0.07, 1.0)]);
+        let none = point(&[]);
+        assert!(three.vx_adjusted().is_some());
+        assert!(shown(&three) && !shown(&one) && !shown(&none));
+        // The single run neither appears nor forces the plain estimate on the others.
+        assert!(adjusted_everywhere(&[
+            three.clone(),
+            one.clone(),
+            none.clone()
+        ]));
+        assert_eq!(left_out_note(&[three.clone(), none.clone()]), "");
+        assert_eq!(
+            left_out_note(&[three.clone(), one.clone(), none]),
+            "; 1 point of one run left out"
+        );
+        assert_eq!(
+            left_out_note(&[one.clone(), three, one.clone()]),
+            "; 2 points of one run left out"
+        );
+        // Nothing drawn: no adjusted figure either.
+        assert!(!adjusted_everywhere(&[one]));
+    }
 }
