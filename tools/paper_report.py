@@ -46,6 +46,8 @@ def prof(res, point, obs):
 def fmt(m, s):
     if m is None or (isinstance(m, float) and math.isnan(m)):
         return "-"
+    if s is None:  # one run: no error bar
+        return f"{m:.4f} (one run)"
     return f"{m:.4f} +- {s:.4f}"
 
 
