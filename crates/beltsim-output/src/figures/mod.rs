@@ -37,15 +37,30 @@ pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
     frames(dir, plan)
 }
 
-/// Whether a point is drawn: at least two of its runs finished. One run has no error bar, and a
-/// bare dot among points with error bars would read as an exact value; results.csv still has it.
-fn shown(s: &PointStats) -> bool {
-    s.vx.n >= 2
+/// The fewest finished runs of a point a figure draws: 2 where some point has two or more (one
+/// run has no error bar, and a bare dot among error bars would read as an exact value;
+/// results.csv still has it), 1 in a study of one seed, whose points all lack error bars.
+fn least_runs(stats: &[PointStats]) -> u64 {
+    if stats.iter().any(|s| s.vx.n >= 2) {
+        2
+    } else {
+        1
+    }
+}
+
+/// Whether the figures draw point `s` (of the study's `stats`): see [`least_runs`].
+fn shown(s: &PointStats, stats: &[PointStats]) -> bool {
+    s.vx.n >= least_runs(stats)
 }
 
 /// The title's note of the points left out for having a single finished run ("" for none).
 fn left_out_note(stats: &[PointStats]) -> String {
-    match stats.iter().filter(|s| s.vx.n == 1).count() {
+    let least = least_runs(stats);
+    match stats
+        .iter()
+        .filter(|s| s.vx.n > 0 && s.vx.n < least)
+        .count()
+    {
         0 => String::new(),
         1 => "; 1 point of one run left out".into(),
         k => format!("; {k} points of one run left out"),
@@ -56,7 +71,7 @@ fn left_out_note(stats: &[PointStats]) -> String {
 /// more than one size draw): then the figures show the adjusted means and errors, and say so;
 /// otherwise every point is shown plain, so that one figure never mixes the two.
 fn adjusted_everywhere(stats: &[PointStats]) -> bool {
-    let mut drawn = stats.iter().filter(|s| shown(s)).peekable();
+    let mut drawn = stats.iter().filter(|s| shown(s, stats)).peekable();
     drawn.peek().is_some() && drawn.all(|s| s.vx_adjusted().is_some())
 }
 
@@ -100,7 +115,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     }
     let mut curves: Vec<Curve> = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
-        if !shown(s) {
+        if !shown(s, stats) {
             continue;
         }
         let mut label = short_label(p, 1);
@@ -191,7 +206,7 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
                 .points
                 .iter()
                 .zip(stats)
-                .filter(|(p, s)| shown(s) && p.panel == *panel)
+                .filter(|(p, s)| shown(s, stats) && p.panel == *panel)
                 .take(12)
                 .map(|(p, s)| {
                     let v = if name == "rho" { &s.rho } else { &s.ux };
@@ -355,7 +370,12 @@ mod tests {
         let one = point(&[(0.07, 1.0)]);
         let none = point(&[]);
         assert!(three.vx_adjusted().is_some());
-        assert!(shown(&three) && !shown(&one) && !shown(&none));
+        let study = [three.clone(), one.clone(), none.clone()];
+        assert!(shown(&three, &study) && !shown(&one, &study) && !shown(&none, &study));
+        // A study of one seed: every point has one run, and every one is drawn.
+        let one_seed = [one.clone(), one.clone(), none.clone()];
+        assert!(shown(&one, &one_seed) && !shown(&none, &one_seed));
+        assert_eq!(left_out_note(&one_seed), "");
         // The single run neither appears nor forces the plain estimate on the others.
         assert!(adjusted_everywhere(&[
             three.clone(),
@@ -371,7 +391,7 @@ mod tests {
             left_out_note(&[one.clone(), three, one.clone()]),
             "; 2 points of one run left out"
         );
-        // Nothing drawn: no adjusted figure either.
+        // One run per point: drawn, but plain.
         assert!(!adjusted_everywhere(&[one]));
     }
 }
