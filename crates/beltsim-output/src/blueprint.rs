@@ -210,7 +210,7 @@ pub fn diagnostic(what: &str, run: u32) -> String {
     format!("runs/{what}/run_{run:05}")
 }
 
-/// Entity of point `p`'s snapshot (`discs`, `belt` below it).
+/// Entity of point `p`'s snapshot (`discs`, `belt` and, with an obstacle, `obstacle` below it).
 pub fn snapshot(p: u32) -> String {
     format!("pictures/point_{p:03}/snapshot")
 }

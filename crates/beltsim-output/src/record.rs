@@ -16,10 +16,11 @@ use beltsim_study::RunSpec;
 use crate::envelope;
 use crate::run_metrics::{self, ProfileScale, SizeControl};
 
-/// Format version of the run records: 5 since a record lists its attempts and where each
-/// started (checkpoints); 4 added its size draw (the control variate); 3 sealed it with a checksum of its payload ([`crate::envelope`]); 2 added the
-/// energy ledger's largest kinetic energy.
-pub const RECORD_VERSION: u32 = 5;
+/// Format version of the run records: 6 since a record carries the obstacle's geometry (the
+/// pictures draw it); 5 listed its attempts and where each started (checkpoints); 4 added its
+/// size draw (the control variate); 3 sealed it with a checksum of its payload
+/// ([`crate::envelope`]); 2 added the energy ledger's largest kinetic energy.
+pub const RECORD_VERSION: u32 = 6;
 
 /// Where one attempt of a run started.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -76,6 +77,9 @@ pub struct RunRecord {
     pub width_m: f64,
     /// Mean diameter (m).
     pub mean_diameter_m: f64,
+    /// The fixed obstacle's centre x and z and its diameter (m, lab frame), which the
+    /// snapshots and trajectories draw; `None` without an obstacle.
+    pub obstacle_m: Option<[f64; 3]>,
     /// The packing's size draw, known before the run (the control variate of the study's
     /// adjusted means).
     pub size: SizeControl,

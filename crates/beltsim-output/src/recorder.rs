@@ -15,8 +15,9 @@
 //! - `runs/count/{done,failed}`: on `wall_time`;
 //! - `runs/{kinetic,max_overlap,energy_residual}/run_NNNNN`: per block (the residual per
 //!   sample), on `sim_time`;
-//! - `pictures/point_NNN/snapshot/{discs,belt}`, `pictures/point_NNN/trajectories/{paths,belt}`:
-//!   static, in `<d>` (x, -z: a 2D view's y axis points down);
+//! - `pictures/point_NNN/snapshot/{discs,belt,obstacle}` (the obstacle where the scene has
+//!   one), `pictures/point_NNN/trajectories/{paths,belt}`: static, in `<d>` (x, -z: a 2D view's
+//!   y axis points down);
 //! - `telemetry/{accepted,lost,foreign,malformed,stale}`: message counts, on `wall_time`.
 
 use std::path::Path;
@@ -464,8 +465,15 @@ impl Recorder {
     }
 
     /// Point `p`'s snapshot, static: discs to scale (`<d>`, mean diameter `d` m), coloured by
-    /// speed (blue slow, red fast), and the belt across the box of width `width_m`.
-    pub fn snapshot(&self, point: u32, s: &Snapshot, d: f64, width_m: f64) -> Result<()> {
+    /// speed (blue slow, red fast), the belt across the box of width `width_m`, and the fixed
+    /// obstacle (`obstacle_m`: centre x, z and diameter, m), grey, where there is one.
+    pub fn snapshot(
+        &self,
+        point: u32,
+        s: &Snapshot,
+        (d, width_m): (f64, f64),
+        obstacle_m: Option<[f64; 3]>,
+    ) -> Result<()> {
         let vmax = s
             .vx_m_s
             .iter()
@@ -499,6 +507,16 @@ impl Recorder {
                 &Points2D::new(pos).with_radii(radii).with_colors(colors),
             )
             .map_err(rr)?;
+        if let Some([x, z, o]) = obstacle_m {
+            self.rec
+                .log_static(
+                    format!("{base}/obstacle"),
+                    &Points2D::new([[(x / d) as f32, (-z / d) as f32]])
+                        .with_radii([(0.5 * o / d) as f32])
+                        .with_colors([Color::from_rgb(150, 150, 150)]),
+                )
+                .map_err(rr)?;
+        }
         self.belt(format!("{base}/belt"), width_m / d, s.belt_z_m / d)
     }
 

@@ -190,6 +190,7 @@ pub fn run(args: &WorkerArgs) -> Result<i32> {
                 bin_width_m: protocol.recording.bin_width_m,
                 width_m: model.width_m,
                 mean_diameter_m: model.mean_diameter_m,
+                obstacle_m: model.obstacle.map(|o| [o.x_m, o.z_m, o.diameter_m]),
                 size,
             };
             record

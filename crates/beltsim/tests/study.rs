@@ -69,6 +69,7 @@ fn record(plan: &Plan, r: &RunSpec, output: RunOutput) -> RunRecord {
         bin_width_m: p.recording.bin_width_m,
         width_m: m.width_m,
         mean_diameter_m: m.mean_diameter_m,
+        obstacle_m: m.obstacle.map(|o| [o.x_m, o.z_m, o.diameter_m]),
         size,
     }
 }

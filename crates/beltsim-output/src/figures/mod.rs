@@ -274,6 +274,14 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
         } else {
             format!(", {label}")
         };
+        // The obstacle in <d>, and the title's word for it.
+        let obstacle = rec.obstacle_m.map(|[x, z, o]| [x / d, z / d, 0.5 * o / d]);
+        let grey = obstacle.map_or(String::new(), |o| {
+            format!(
+                ", obstacle d_o = {} ⟨d⟩ in grey",
+                labels::number(2.0 * o[2], "")
+            )
+        });
         if let Some(s) = rec.output.snapshots.last() {
             let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
             let n = s.x_m.len();
@@ -304,11 +312,12 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
                     .collect(),
                 paths: vec![],
                 belt_z_d: Some(s.belt_z_m / d),
+                obstacle,
             };
             plot::write_frame_png(
                 &dir.join(format!("snapshot_point_{:03}.png", p.index)),
                 &format!(
-                    "{}{label}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
+                    "{}{label}{grey}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
                     plan.name,
                     s.cycle,
                     rec.run.seed,
@@ -333,11 +342,12 @@ fn frames(dir: &Path, plan: &Plan) -> Result<()> {
                     })
                     .collect(),
                 belt_z_d: t.belt_z_m.first().map(|b| b / d),
+                obstacle,
             };
             plot::write_frame_png(
                 &dir.join(format!("trajectory_point_{:03}.png", p.index)),
                 &format!(
-                    "{}{label}\ntrajectories over one cycle, every {} steps, seed {}",
+                    "{}{label}{grey}\ntrajectories over one cycle, every {} steps, seed {}",
                     plan.name, t.every_steps, rec.run.seed
                 ),
                 &frame,

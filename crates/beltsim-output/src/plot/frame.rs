@@ -25,6 +25,8 @@ const TITLE_LINE: u32 = 30;
 const BOTTOM: u32 = 70;
 /// Width of the colour bar's strip (px), when the frame has discs.
 const BAR: u32 = 130;
+/// The obstacle's fill: a grey outside the colour map of the discs' speeds.
+const OBSTACLE: RGBColor = RGBColor(150, 150, 150);
 
 /// The picture's geometry: the periodic width, the height range drawn, and the canvas size.
 #[derive(Clone, Copy, Debug)]
@@ -53,6 +55,12 @@ pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
         .flat_map(|d| [d[1] - d[2], d[1] + d[2]])
         .chain(frame.arrows.iter().map(|a| a[1] + a[3]))
         .chain(frame.paths.iter().flatten().map(|p| p.1))
+        .chain(
+            frame
+                .obstacle
+                .into_iter()
+                .flat_map(|o| [o[1] - o[2], o[1] + o[2]]),
+        )
         .chain(frame.belt_z_d);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for z in zs.filter(|z| z.is_finite()) {
@@ -177,6 +185,16 @@ pub(super) fn draw<DB: DrawingBackend>(
                 .map_err(backend)?;
         }
     }
+    // The obstacle under the discs, to scale: grey, with the discs' outline.
+    if let Some([x, z, r]) = frame.obstacle {
+        let r = (r * px_per_d).max(1.0);
+        chart
+            .draw_series([
+                Circle::new((wrap(x), z), r, OBSTACLE.filled()),
+                Circle::new((wrap(x), z), r, RGBColor(40, 40, 40).stroke_width(1)),
+            ])
+            .map_err(backend)?;
+    }
     // Discs to scale, coloured by speed, with a thin outline.
     let t = |v: f64| if speed_max > 0.0 { v / speed_max } else { 0.0 };
     chart
@@ -292,4 +310,76 @@ fn colour_bar<DB: DrawingBackend>(
     ))
     .map_err(backend)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The SVG text of `frame` under a one-line title.
+    fn svg(frame: &Frame) -> String {
+        style::ensure_font().expect("font");
+        let lay = layout(frame, "t");
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, lay.size).into_drawing_area();
+            draw(&root, &lay, "t", frame).expect("drawn");
+        }
+        out
+    }
+
+    /// Radius (px) and fill of every filled circle of an SVG text.
+    fn filled_circles(svg: &str) -> Vec<(f64, String)> {
+        let attr = |e: &str, name: &str| -> Option<String> {
+            let v = e.split(&format!(" {name}=\"")).nth(1)?;
+            Some(v.split('"').next()?.to_string())
+        };
+        svg.split("<circle")
+            .skip(1)
+            .filter_map(|e| {
+                let e = e.split('>').next()?;
+                let fill = attr(e, "fill")?;
+                let r = attr(e, "r")?.parse().ok()?;
+                (fill != "none").then_some((r, fill))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_obstacle_is_drawn_to_scale_and_inside_the_heights_shown() {
+        let without = Frame {
+            width_d: 20.0,
+            discs: vec![[5.0, 6.0, 0.5, 0.1]],
+            belt_z_d: Some(0.0),
+            ..Frame::default()
+        };
+        // An obstacle of 1.5 <d> whose bottom is below the belt's line and its name.
+        let with = Frame {
+            obstacle: Some([10.0, -0.5, 0.75]),
+            ..without.clone()
+        };
+        let grey = "#969696";
+        assert!(filled_circles(&svg(&without)).iter().all(|c| c.1 != grey));
+        let circles = filled_circles(&svg(&with));
+        let obstacle: Vec<f64> = circles
+            .iter()
+            .filter(|c| c.1 == grey)
+            .map(|c| c.0)
+            .collect();
+        let discs: Vec<f64> = circles
+            .iter()
+            .filter(|c| c.1 != grey)
+            .map(|c| c.0)
+            .collect();
+        assert_eq!((obstacle.len(), discs.len()), (1, 1), "{circles:?}");
+        // To the discs' scale: 0.75 <d> against 0.5 <d>, to the pixel's rounding.
+        assert!(
+            (obstacle[0] - 1.5 * discs[0]).abs() <= 1.0,
+            "obstacle {} px, disc {} px",
+            obstacle[0],
+            discs[0]
+        );
+        assert!(layout(&with, "t").z.0 <= -0.5 - 0.75);
+        assert!(layout(&without, "t").z.0 > -0.5 - 0.75);
+    }
 }

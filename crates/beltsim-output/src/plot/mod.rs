@@ -91,6 +91,8 @@ pub struct Frame {
     pub paths: Vec<Vec<(f64, f64)>>,
     /// Belt height (`<d>`), if known.
     pub belt_z_d: Option<f64>,
+    /// The fixed obstacle, if any: centre x, z and radius (`<d>`), drawn as a grey disc.
+    pub obstacle: Option<[f64; 3]>,
 }
 
 /// Draw `frame` with equal scales on both axes, on a canvas of the cell's aspect, under
