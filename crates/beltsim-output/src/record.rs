@@ -22,6 +22,11 @@ use crate::run_metrics::{self, ProfileScale, SizeControl};
 /// ([`crate::envelope`]); 2 added the energy ledger's largest kinetic energy.
 pub const RECORD_VERSION: u32 = 6;
 
+/// [`RunRecord::obstacle_m`] of a run of `model`.
+pub fn obstacle_of(model: &beltsim_physics::Model) -> Option<[f64; 3]> {
+    model.obstacle.map(|o| [o.x_m, o.z_m, o.diameter_m])
+}
+
 /// Where one attempt of a run started.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AttemptStart {

@@ -471,7 +471,8 @@ impl Recorder {
         &self,
         point: u32,
         s: &Snapshot,
-        (d, width_m): (f64, f64),
+        d: f64,
+        width_m: f64,
         obstacle_m: Option<[f64; 3]>,
     ) -> Result<()> {
         let vmax = s
@@ -508,12 +509,13 @@ impl Recorder {
             )
             .map_err(rr)?;
         if let Some([x, z, o]) = obstacle_m {
+            let grey = crate::plot::style::OBSTACLE;
             self.rec
                 .log_static(
                     format!("{base}/obstacle"),
                     &Points2D::new([[(x / d) as f32, (-z / d) as f32]])
                         .with_radii([(0.5 * o / d) as f32])
-                        .with_colors([Color::from_rgb(150, 150, 150)]),
+                        .with_colors([Color::from_rgb(grey.0, grey.1, grey.2)]),
                 )
                 .map_err(rr)?;
         }

@@ -96,7 +96,7 @@ impl StudyLog {
         rec.vx_running(spec.point, self.stats[p].vx.mean)?;
         if self.first_seed[p] == Some(spec.seed) {
             if let Some(s) = r.output.snapshots.last() {
-                rec.snapshot(spec.point, s, (r.mean_diameter_m, r.width_m), r.obstacle_m)?;
+                rec.snapshot(spec.point, s, r.mean_diameter_m, r.width_m, r.obstacle_m)?;
             }
             if let Some(t) = &r.output.trajectory {
                 rec.trajectory(spec.point, t, r.mean_diameter_m, r.width_m)?;

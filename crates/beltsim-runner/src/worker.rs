@@ -23,7 +23,7 @@ use beltsim_output::atomic::write_atomic;
 use beltsim_output::checkpoint::{
     self, checkpoint_path, log_start, read_starts, scene_identity, AttemptStart, Checkpoint,
 };
-use beltsim_output::record::{failure_path, RunRecord, RECORD_VERSION};
+use beltsim_output::record::{failure_path, obstacle_of, RunRecord, RECORD_VERSION};
 use beltsim_output::run_metrics::SizeControl;
 use beltsim_study::{load_plan, RunSpec};
 
@@ -190,7 +190,7 @@ pub fn run(args: &WorkerArgs) -> Result<i32> {
                 bin_width_m: protocol.recording.bin_width_m,
                 width_m: model.width_m,
                 mean_diameter_m: model.mean_diameter_m,
-                obstacle_m: model.obstacle.map(|o| [o.x_m, o.z_m, o.diameter_m]),
+                obstacle_m: obstacle_of(&model),
                 size,
             };
             record

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use beltsim_output::record::obstacle_of;
 use beltsim_output::results;
 use beltsim_output::run_metrics::SizeControl;
 use beltsim_output::{PointStats, RunRecord, RECORD_VERSION};
@@ -69,7 +70,7 @@ fn record(plan: &Plan, r: &RunSpec, output: RunOutput) -> RunRecord {
         bin_width_m: p.recording.bin_width_m,
         width_m: m.width_m,
         mean_diameter_m: m.mean_diameter_m,
-        obstacle_m: m.obstacle.map(|o| [o.x_m, o.z_m, o.diameter_m]),
+        obstacle_m: obstacle_of(&m),
         size,
     }
 }

@@ -37,42 +37,47 @@ pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
     frames(dir, plan)
 }
 
-/// The fewest finished runs of a point a figure draws: 2 where some point has two or more (one
-/// run has no error bar, and a bare dot among error bars would read as an exact value;
-/// results.csv still has it), 1 in a study of one seed, whose points all lack error bars.
-fn least_runs(stats: &[PointStats]) -> u64 {
-    if stats.iter().any(|s| s.vx.n >= 2) {
-        2
-    } else {
-        1
+/// Which points a study's figures draw, decided once for all its figures.
+struct Drawn {
+    /// The fewest finished runs of a drawn point: 2 where some point has two or more (one run
+    /// has no error bar, and a bare dot among error bars would read as an exact value;
+    /// results.csv still has it), 1 in a study of one seed, whose points all lack error bars.
+    least: u64,
+    /// The titles' note of the points left out for a single finished run ("" for none).
+    note: String,
+}
+
+impl Drawn {
+    fn of(stats: &[PointStats]) -> Self {
+        let least = if stats.iter().any(|s| s.vx.n >= 2) {
+            2
+        } else {
+            1
+        };
+        let note = match stats
+            .iter()
+            .filter(|s| s.vx.n > 0 && s.vx.n < least)
+            .count()
+        {
+            0 => String::new(),
+            1 => "; 1 point of one run left out".into(),
+            k => format!("; {k} points of one run left out"),
+        };
+        Self { least, note }
     }
-}
 
-/// Whether the figures draw point `s` (of the study's `stats`): see [`least_runs`].
-fn shown(s: &PointStats, stats: &[PointStats]) -> bool {
-    s.vx.n >= least_runs(stats)
-}
-
-/// The title's note of the points left out for having a single finished run ("" for none).
-fn left_out_note(stats: &[PointStats]) -> String {
-    let least = least_runs(stats);
-    match stats
-        .iter()
-        .filter(|s| s.vx.n > 0 && s.vx.n < least)
-        .count()
-    {
-        0 => String::new(),
-        1 => "; 1 point of one run left out".into(),
-        k => format!("; {k} points of one run left out"),
+    /// Whether the figures draw point `s`.
+    fn shows(&self, s: &PointStats) -> bool {
+        s.vx.n >= self.least
     }
-}
 
-/// Whether every drawn point ([`shown`]) has a size-adjusted estimate (three seeds or more, of
-/// more than one size draw): then the figures show the adjusted means and errors, and say so;
-/// otherwise every point is shown plain, so that one figure never mixes the two.
-fn adjusted_everywhere(stats: &[PointStats]) -> bool {
-    let mut drawn = stats.iter().filter(|s| shown(s, stats)).peekable();
-    drawn.peek().is_some() && drawn.all(|s| s.vx_adjusted().is_some())
+    /// Whether every drawn point has a size-adjusted estimate (three seeds or more, of more
+    /// than one size draw): then the figures show the adjusted means and errors, and say so;
+    /// otherwise every point is shown plain, so that one figure never mixes the two.
+    fn adjusted_everywhere(&self, stats: &[PointStats]) -> bool {
+        let mut drawn = stats.iter().filter(|s| self.shows(s)).peekable();
+        drawn.peek().is_some() && drawn.all(|s| s.vx_adjusted().is_some())
+    }
 }
 
 /// How a figure's title names its estimate (the adjusted one: `mean_cv ± sem_cv` of
@@ -89,7 +94,8 @@ fn estimate_words(adjusted: bool) -> &'static str {
 /// has none), one curve per value of the later axes; the size-adjusted mean and error where
 /// every point has them.
 fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
-    let adjusted = adjusted_everywhere(stats);
+    let drawn = Drawn::of(stats);
+    let adjusted = drawn.adjusted_everywhere(stats);
     let xlabel = plan
         .axes
         .first()
@@ -115,7 +121,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     }
     let mut curves: Vec<Curve> = Vec::new();
     for (p, s) in plan.points.iter().zip(stats) {
-        if !shown(s, stats) {
+        if !drawn.shows(s) {
             continue;
         }
         let mut label = short_label(p, 1);
@@ -175,7 +181,7 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
                 "V_x{} over {} seeds{}",
                 estimate_words(adjusted),
                 plan.seeds,
-                left_out_note(stats)
+                drawn.note
             ),
         ),
         &xlabel,
@@ -189,7 +195,8 @@ fn vx_figure(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
 /// size-adjusted means and errors where every point has them (a bin without one, e.g. u_x
 /// where too few seeds saw a disc, is shown plain).
 fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
-    let adjusted = adjusted_everywhere(stats);
+    let drawn = Drawn::of(stats);
+    let adjusted = drawn.adjusted_everywhere(stats);
     let mut panels: Vec<Option<String>> = Vec::new();
     for p in &plan.points {
         if !panels.contains(&p.panel) {
@@ -206,7 +213,7 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
                 .points
                 .iter()
                 .zip(stats)
-                .filter(|(p, s)| shown(s, stats) && p.panel == *panel)
+                .filter(|(p, s)| drawn.shows(s) && p.panel == *panel)
                 .take(12)
                 .map(|(p, s)| {
                     let v = if name == "rho" { &s.rho } else { &s.ux };
@@ -243,7 +250,7 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
                 &title(
                     plan,
                     panel.as_deref(),
-                    &format!("{what}{}{}", estimate_words(adjusted), left_out_note(stats)),
+                    &format!("{what}{}{}", estimate_words(adjusted), drawn.note),
                 ),
                 "z above the belt [⟨d⟩]",
                 unit,
@@ -381,27 +388,23 @@ mod tests {
         let none = point(&[]);
         assert!(three.vx_adjusted().is_some());
         let study = [three.clone(), one.clone(), none.clone()];
-        assert!(shown(&three, &study) && !shown(&one, &study) && !shown(&none, &study));
+        let d = Drawn::of(&study);
+        assert!(d.shows(&three) && !d.shows(&one) && !d.shows(&none));
         // A study of one seed: every point has one run, and every one is drawn.
         let one_seed = [one.clone(), one.clone(), none.clone()];
-        assert!(shown(&one, &one_seed) && !shown(&none, &one_seed));
-        assert_eq!(left_out_note(&one_seed), "");
+        let d1 = Drawn::of(&one_seed);
+        assert!(d1.shows(&one) && !d1.shows(&none));
+        assert_eq!(d1.note, "");
         // The single run neither appears nor forces the plain estimate on the others.
-        assert!(adjusted_everywhere(&[
-            three.clone(),
-            one.clone(),
-            none.clone()
-        ]));
-        assert_eq!(left_out_note(&[three.clone(), none.clone()]), "");
+        assert!(d.adjusted_everywhere(&study));
+        assert_eq!(Drawn::of(&[three.clone(), none.clone()]).note, "");
+        assert_eq!(d.note, "; 1 point of one run left out");
         assert_eq!(
-            left_out_note(&[three.clone(), one.clone(), none]),
-            "; 1 point of one run left out"
-        );
-        assert_eq!(
-            left_out_note(&[one.clone(), three, one.clone()]),
+            Drawn::of(&[one.clone(), three, one.clone()]).note,
             "; 2 points of one run left out"
         );
         // One run per point: drawn, but plain.
-        assert!(!adjusted_everywhere(&[one]));
+        let only = [one];
+        assert!(!Drawn::of(&only).adjusted_everywhere(&only));
     }
 }

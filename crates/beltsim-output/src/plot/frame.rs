@@ -25,8 +25,6 @@ const TITLE_LINE: u32 = 30;
 const BOTTOM: u32 = 70;
 /// Width of the colour bar's strip (px), when the frame has discs.
 const BAR: u32 = 130;
-/// The obstacle's fill: a grey outside the colour map of the discs' speeds.
-const OBSTACLE: RGBColor = RGBColor(150, 150, 150);
 
 /// The picture's geometry: the periodic width, the height range drawn, and the canvas size.
 #[derive(Clone, Copy, Debug)]
@@ -190,8 +188,8 @@ pub(super) fn draw<DB: DrawingBackend>(
         let r = (r * px_per_d).max(1.0);
         chart
             .draw_series([
-                Circle::new((wrap(x), z), r, OBSTACLE.filled()),
-                Circle::new((wrap(x), z), r, RGBColor(40, 40, 40).stroke_width(1)),
+                Circle::new((wrap(x), z), r, style::OBSTACLE.filled()),
+                Circle::new((wrap(x), z), r, style::OUTLINE.stroke_width(1)),
             ])
             .map_err(backend)?;
     }
@@ -206,7 +204,7 @@ pub(super) fn draw<DB: DrawingBackend>(
     chart
         .draw_series(frame.discs.iter().map(|d| {
             let r = (d[2] * px_per_d).max(1.0);
-            Circle::new((wrap(d[0]), d[1]), r, RGBColor(40, 40, 40).stroke_width(1))
+            Circle::new((wrap(d[0]), d[1]), r, style::OUTLINE.stroke_width(1))
         }))
         .map_err(backend)?;
     // Velocity arrows: a shaft and a head of 0.3 <d> at ±25 degrees.

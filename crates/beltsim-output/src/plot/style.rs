@@ -39,6 +39,13 @@ pub const LABEL_PX: f64 = 22.0;
 /// Tick label and legend size (px).
 pub const TICK_PX: f64 = 18.0;
 
+/// The fixed obstacle's grey in the pictures and the recording: outside the colour maps of
+/// the discs' speeds.
+pub const OBSTACLE: RGBColor = RGBColor(150, 150, 150);
+
+/// The outline of a disc or the obstacle in a picture.
+pub const OUTLINE: RGBColor = RGBColor(40, 40, 40);
+
 /// Colours of successive curves (the colour-blind safe set of Okabe and Ito, then darker tones).
 pub const PALETTE: [RGBColor; 10] = [
     RGBColor(0, 114, 178),

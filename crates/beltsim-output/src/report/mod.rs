@@ -334,7 +334,9 @@ fn figures(dir: &Path, plan: &Plan) -> Result<String> {
         "<h2 id=\"figures\">Figures</h2>\n<p>Each figure's title says which estimate its error \
          bars show: the size-adjusted mean ± its standard error (<code>mean_cv ± sem_cv</code> \
          of <code>results.csv</code>) when every point has three seeds or more, the plain mean \
-         ± its standard error across seeds (<code>mean ± sem</code>) otherwise.</p>\n",
+         ± its standard error across seeds (<code>mean ± sem</code>) otherwise. A point with a \
+         single finished run has no error bar: where other points have more, it is left out of \
+         the figures (the title counts it) and kept in the tables.</p>\n",
     );
     let order = |st: &str| {
         if st == "vx" {
