@@ -3,12 +3,15 @@
 against the study (plan.json, results.csv): the recording's entity paths, timelines and logged
 values, and its blueprint store: the tabs in order, each view's class, origin and name.
 
-    check_rrd.py STUDY_DIR [--rrd PATH] [--trajectories]
+    check_rrd.py STUDY_DIR [--rrd PATH] [--trajectories] [--obstacle]
     check_rrd.py --convergence OUT_DIR
 
 --rrd checks another recording of the study (e.g. what a live viewer received) instead of
 STUDY_DIR/study.rrd. --convergence checks OUT_DIR/convergence.rrd of `beltsim convergence`:
 its series and a blueprint with one view per series group, opening on `sim_time`.
+--obstacle: the scene has a fixed obstacle, which every point's snapshot and trajectories (with
+--trajectories) must show, one disc at one place in both, among the discs and paths and with
+none inside it; without it, no picture may have an obstacle.
 
 Exits 0 with a one-line summary, or 1 naming what is wrong.
 """
@@ -182,13 +185,71 @@ def check_convergence(out):
     print(f"rrd ok ({rrd.name}): {len(series)} series, each in one of {len(views)} views")
 
 
+def check_obstacles(chunks, want, want_traj):
+    """The fixed obstacle in the pictures: with `want`, one grey disc in every point's snapshot
+    and (with `want_traj`) trajectories, at one place and size in both, in the discs' frame: no
+    disc's centre and no point of a path inside it (contacts are soft, but no disc passes
+    through), and some disc, or some path of a disc, within 0.25 <d> of touching it (the
+    scenes stand it in the bed); without `want`, none. Returns the number of obstacle
+    pictures."""
+    def points(entity, column):
+        batches = [c.to_record_batch() for c in chunks if c.entity_path == entity]
+        batches = [b for b in batches if column in b.schema.names]
+        return batches[-1].column(column).to_pylist()[-1] if batches else None
+
+    snapshots = sorted({c.entity_path.rsplit("/", 1)[0] for c in chunks
+                        if re.fullmatch(r"/pictures/point_\d{3}/snapshot/discs", c.entity_path)})
+    found = sorted(c.entity_path for c in chunks if c.entity_path.endswith("/obstacle"))
+    if not want:
+        if found:
+            fail(f"obstacle pictures {found} in a study without --obstacle")
+        return 0
+    if not snapshots:
+        fail("--obstacle: the recording has no snapshot")
+    count = 0
+    for snap in snapshots:
+        kinds = [(snap, "Points2D:positions")]
+        traj = snap.rsplit("/", 1)[0] + "/trajectories"
+        if want_traj:
+            kinds.append((traj, "LineStrips2D:strips"))
+        where = None
+        for base, shape in kinds:
+            pos = points(f"{base}/obstacle", "Points2D:positions")
+            radii = points(f"{base}/obstacle", "Points2D:radii")
+            if not pos or not radii or len(pos) != 1 or len(radii) != 1:
+                fail(f"{base}/obstacle: want one disc, has positions {pos} and radii {radii}")
+            (x, y), r = pos[0], radii[0]
+            if not r > 0 or (where and max(abs(x - where[0]), abs(y - where[1]),
+                                           abs(r - where[2])) > 1e-6):
+                fail(f"{base}/obstacle at ({x}, {y}) radius {r}, the snapshot's at {where}")
+            where = (x, y, r)
+            if shape == "Points2D:positions":
+                discs = points(f"{base}/discs", "Points2D:positions") or []
+                rd = points(f"{base}/discs", "Points2D:radii") or []
+                gaps = [(math.hypot(p - x, q - y) - r - a, math.hypot(p - x, q - y), (p, q))
+                        for (p, q), a in zip(discs, rd)]
+            else:
+                gaps = [(math.hypot(p - x, q - y) - r - 0.5, math.hypot(p - x, q - y), (p, q))
+                        for strip in points(f"{base}/paths", shape) or [] for p, q in strip]
+            inside = [g for g in gaps if g[1] < r]
+            if inside:
+                fail(f"{base}: {len(inside)} disc centres inside the obstacle at ({x}, {y}) "
+                     f"radius {r}, e.g. {inside[0][2]}")
+            if not any(g[0] < 0.25 for g in gaps):
+                fail(f"{base}: no disc within 0.25 <d> of the obstacle at ({x}, {y}) radius {r}, "
+                     "which stands in the bed")
+            count += 1
+    return count
+
+
 def main():
     if "--convergence" in sys.argv[1:2]:
         return check_convergence(Path(sys.argv[2]))
     if len(sys.argv) < 2:
-        fail("usage: check_rrd.py STUDY_DIR [--rrd PATH] [--trajectories]")
+        fail("usage: check_rrd.py STUDY_DIR [--rrd PATH] [--trajectories] [--obstacle]")
     study = Path(sys.argv[1])
     want_traj = "--trajectories" in sys.argv[2:]
+    want_obstacle = "--obstacle" in sys.argv[2:]
     rrd = study / "study.rrd"
     if "--rrd" in sys.argv[2:]:
         rrd = Path(sys.argv[sys.argv.index("--rrd") + 1])
@@ -306,10 +367,11 @@ def main():
     bars = progress[0]["buffer"]
     if len(bars) != len(plan["runs"]) or sum(1 for b in bars if b == 1.0) != runs:
         fail(f"runs/progress ends with {bars}: want {len(plan['runs'])} bars, {runs} of them at 1")
+    n_obstacles = check_obstacles(chunks, want_obstacle, want_traj)
     n_views = check_blueprint(reader, plan, x_tl, z_tl, want_traj)
     print(f"rrd ok ({rrd.name}): {len(chunks)} chunks, {len(timelines)} entities, {len(vx)} points "
           f"and {runs} runs checked against results.csv; blueprint: {n_views} views in tabs "
-          f"{', '.join(TABS)}, opening on {x_tl!r}")
+          f"{', '.join(TABS)}, opening on {x_tl!r}; {n_obstacles} obstacle pictures")
 
 
 if __name__ == "__main__":

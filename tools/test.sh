@@ -33,7 +33,7 @@ chromium --version
 echo "== cargo test --workspace"
 cargo test --workspace --locked
 
-echo "== the study's Rerun recordings and their blueprints, read back by the Rerun SDK (rerun-sdk 0.36.3)"
+echo "== the study's Rerun recordings and their blueprints, read back by the Rerun SDK (rerun-sdk 0.36.3); with an obstacle (Fig. 7)"
 if ! .venv/bin/python -c 'import rerun, sys; sys.exit(rerun.__version__ != "0.36.3")' 2>/dev/null; then
     python3 -m venv .venv
     .venv/bin/pip install --quiet --disable-pip-version-check rerun-sdk==0.36.3
@@ -41,6 +41,8 @@ fi
 out=$(mktemp -d)
 cargo run --locked --quiet -- run configs/quickstart.toml --profile quick --out "$out/quick" --quiet
 .venv/bin/python tools/check_rrd.py "$out/quick" --trajectories
+cargo run --locked --quiet -- run configs/paper/fig7.toml --profile quick --out "$out/fig7" --quiet
+.venv/bin/python tools/check_rrd.py "$out/fig7" --trajectories --obstacle
 
 echo "== profile heights at output.bin_width_d = 0.5 in the recordings of a local and a merged study"
 cat >"$out/bins.toml" <<EOF

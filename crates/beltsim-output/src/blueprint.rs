@@ -215,7 +215,8 @@ pub fn snapshot(p: u32) -> String {
     format!("pictures/point_{p:03}/snapshot")
 }
 
-/// Entity of point `p`'s trajectories (`paths`, `belt` below it).
+/// Entity of point `p`'s trajectories (`paths`, `belt` and, with an obstacle, `obstacle` below
+/// it).
 pub fn trajectories(p: u32) -> String {
     format!("pictures/point_{p:03}/trajectories")
 }

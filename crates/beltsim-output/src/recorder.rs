@@ -15,9 +15,9 @@
 //! - `runs/count/{done,failed}`: on `wall_time`;
 //! - `runs/{kinetic,max_overlap,energy_residual}/run_NNNNN`: per block (the residual per
 //!   sample), on `sim_time`;
-//! - `pictures/point_NNN/snapshot/{discs,belt,obstacle}` (the obstacle where the scene has
-//!   one), `pictures/point_NNN/trajectories/{paths,belt}`: static, in `<d>` (x, -z: a 2D view's
-//!   y axis points down);
+//! - `pictures/point_NNN/snapshot/{discs,belt,obstacle}`,
+//!   `pictures/point_NNN/trajectories/{paths,belt,obstacle}` (the obstacle where the scene has
+//!   one): static, in `<d>` (x, -z: a 2D view's y axis points down);
 //! - `telemetry/{accepted,lost,foreign,malformed,stale}`: message counts, on `wall_time`.
 
 use std::path::Path;
@@ -452,6 +452,23 @@ impl Recorder {
 
     /// The belt, a line across the box of width `width_d` at height `z_d` (`<d>`; a 2D view's
     /// y axis points down, so heights are drawn as -z).
+    /// The fixed obstacle (`obstacle_m`: centre x, z and diameter, m; none: nothing logged) at
+    /// `{base}/obstacle`, in `<d>` of `d` m, grey, static.
+    fn obstacle(&self, base: &str, d: f64, obstacle_m: Option<[f64; 3]>) -> Result<()> {
+        let Some([x, z, o]) = obstacle_m else {
+            return Ok(());
+        };
+        let grey = crate::plot::style::OBSTACLE;
+        self.rec
+            .log_static(
+                format!("{base}/obstacle"),
+                &Points2D::new([[(x / d) as f32, (-z / d) as f32]])
+                    .with_radii([(0.5 * o / d) as f32])
+                    .with_colors([Color::from_rgb(grey.0, grey.1, grey.2)]),
+            )
+            .map_err(rr)
+    }
+
     fn belt(&self, entity: String, width_d: f64, z_d: f64) -> Result<()> {
         let y = -z_d as f32;
         self.rec
@@ -508,23 +525,21 @@ impl Recorder {
                 &Points2D::new(pos).with_radii(radii).with_colors(colors),
             )
             .map_err(rr)?;
-        if let Some([x, z, o]) = obstacle_m {
-            let grey = crate::plot::style::OBSTACLE;
-            self.rec
-                .log_static(
-                    format!("{base}/obstacle"),
-                    &Points2D::new([[(x / d) as f32, (-z / d) as f32]])
-                        .with_radii([(0.5 * o / d) as f32])
-                        .with_colors([Color::from_rgb(grey.0, grey.1, grey.2)]),
-                )
-                .map_err(rr)?;
-        }
+        self.obstacle(&base, d, obstacle_m)?;
         self.belt(format!("{base}/belt"), width_m / d, s.belt_z_m / d)
     }
 
     /// Point `p`'s cycle of trajectories (`<d>`), static, over the belt at rest: wrapped into
-    /// the periodic cell of width `width_m`, a path split where it crosses the cell's side.
-    pub fn trajectory(&self, point: u32, t: &Trajectory, d: f64, width_m: f64) -> Result<()> {
+    /// the periodic cell of width `width_m`, a path split where it crosses the cell's side; the
+    /// fixed obstacle (`obstacle_m`, as for [`Self::snapshot`]) grey among them.
+    pub fn trajectory(
+        &self,
+        point: u32,
+        t: &Trajectory,
+        d: f64,
+        width_m: f64,
+        obstacle_m: Option<[f64; 3]>,
+    ) -> Result<()> {
         let discs = t.x_m.first().map_or(0, Vec::len);
         let width_d = width_m / d;
         let mut strips: Vec<Vec<[f32; 2]>> = Vec::new();
@@ -557,6 +572,7 @@ impl Recorder {
                 &LineStrips2D::new(strips).with_radii([0.05f32]),
             )
             .map_err(rr)?;
+        self.obstacle(&base, d, obstacle_m)?;
         self.belt(format!("{base}/belt"), width_m / d, 0.0)
     }
 

@@ -99,7 +99,7 @@ impl StudyLog {
                 rec.snapshot(spec.point, s, r.mean_diameter_m, r.width_m, r.obstacle_m)?;
             }
             if let Some(t) = &r.output.trajectory {
-                rec.trajectory(spec.point, t, r.mean_diameter_m, r.width_m)?;
+                rec.trajectory(spec.point, t, r.mean_diameter_m, r.width_m, r.obstacle_m)?;
             }
         }
         Ok(())
