@@ -3,7 +3,9 @@
 //! Each case settles the bed, shakes it for two cycles to reach the dilute steady state, then
 //! times `advance` over whole cycles. Cases that are compared (a variant with a feature compiled
 //! in against the one without) run in alternation within one invocation, so that the ratio is
-//! measured side by side on a noisy machine.
+//! measured side by side on a noisy machine. The calls of a run (`calls-*`) are measured within
+//! one simulation, the two ways of calling alternated along its trajectory
+//! (`measure_calls`).
 
 use std::time::Instant;
 
@@ -69,6 +71,99 @@ fn time_steps(sim: &mut Simulation, steps: u64) -> Result<(f64, u64)> {
     let t = Instant::now();
     sim.advance(steps).context("benchmark run")?;
     Ok((t.elapsed().as_secs_f64(), sim_builds(sim) - b0))
+}
+
+/// The step loop in calls of a sampling interval (the paper's 100 samples per cycle: 20 steps),
+/// as a run calls it between its samples, against one call per cycle, measured in one process
+/// along one trajectory: a call ends with a corrector pass and starts with a predictor pass,
+/// where the steps within a call share one pass, and it enters and leaves the loop. Both ways
+/// give the same bits, so one simulation takes them in turn, a belt cycle each (the cost of a
+/// step moves with the belt's phase), in rounds of whole, calls, calls, whole and of calls,
+/// whole, whole, calls (a drift of the machine within a round cancels, and each way takes each
+/// place equally often). Returns the two measurements (rates the medians over rounds) and the
+/// speed of the calls over the whole cycles: per kind of round the median of its rounds' ratios,
+/// then the geometric mean of the two.
+fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
+    let mut sim = setup(
+        &Case {
+            n,
+            width_d: n as f64 / 10.0,
+            ..paper("calls", Scheme::Gear6)
+        },
+        quick,
+    )?;
+    let interval = sampling_interval(&sim);
+    let cycle = sim.steps_per_cycle();
+    // About 7.5e7 particle-steps per way (1.5e7 quick), and at least four rounds of each kind
+    // (two quick).
+    let per_way = if quick { 1.5e7 } else { 7.5e7 };
+    let least = if quick { 4 } else { 8 };
+    let rounds = ((per_way / (2.0 * (cycle * n as u64) as f64)).ceil() as usize).max(least);
+    let rounds = rounds.div_ceil(2) * 2;
+    let mut times: [Vec<f64>; 2] = Default::default();
+    let builds0 = sim_builds(&sim);
+    for r in 0..rounds {
+        let mut round = [0.0f64; 2];
+        let order = if r % 2 == 0 {
+            [0, 1, 1, 0]
+        } else {
+            [1, 0, 0, 1]
+        };
+        for way in order {
+            let t = Instant::now();
+            if way == 0 {
+                sim.advance(cycle).context("benchmark run")?;
+            } else {
+                let mut done = 0;
+                while done < cycle {
+                    let steps = interval.min(cycle - done);
+                    sim.advance(steps).context("benchmark run")?;
+                    done += steps;
+                }
+            }
+            round[way] += t.elapsed().as_secs_f64();
+        }
+        for (t, r) in times.iter_mut().zip(round) {
+            t.push(r);
+        }
+    }
+    let builds = sim_builds(&sim) - builds0;
+    let block = 2.0 * (cycle * n as u64) as f64;
+    let steps_timed = 2 * cycle * rounds as u64;
+    let measurements = ["calls-whole", "calls-per-sample"]
+        .iter()
+        .zip(&times)
+        .map(|(name, t)| {
+            let rates: Vec<f64> = t.iter().map(|s| block / s).collect();
+            let r = median(&rates);
+            Measurement {
+                name: format!("{name}-n{n}"),
+                n,
+                integrator: Scheme::Gear6.name(),
+                shear_loop: sim.variant().shear,
+                obstacle_loop: sim.variant().obstacle,
+                vectors: sim.vectors(),
+                particle_steps_per_s: r,
+                ns_per_particle_step: 1e9 / r,
+                steps_timed,
+                repetitions: rounds,
+                list_builds_per_1000_steps: 1000.0 * builds as f64 / (2 * steps_timed) as f64,
+            }
+        })
+        .collect();
+    let kind = |k: usize| {
+        let r: Vec<f64> = (k..rounds)
+            .step_by(2)
+            .map(|r| times[0][r] / times[1][r])
+            .collect();
+        median(&r)
+    };
+    Ok((measurements, (kind(0) * kind(1)).sqrt()))
+}
+
+/// Steps between two samples of a run (a cycle's steps over the samples per cycle).
+fn sampling_interval(sim: &Simulation) -> u64 {
+    (sim.steps_per_cycle() / sim.protocol().samples_per_cycle.max(1)).max(1)
 }
 
 fn sim_builds(sim: &Simulation) -> u64 {
@@ -201,6 +296,18 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
         }
         all.extend(measure_group(&g, quick)?);
     }
+    let mut call_speeds = Vec::new();
+    for n in [200, 20_000] {
+        let names = format!("calls-whole-n{n} calls-per-sample-n{n}");
+        if filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f))) {
+            if !json {
+                eprintln!("measuring {names} (in one process) ...");
+            }
+            let (m, speed) = measure_calls(n, quick)?;
+            all.extend(m);
+            call_speeds.push((n, speed));
+        }
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&all)?);
         return Ok(());
@@ -236,6 +343,12 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     }
     if let Some(r) = ratio("no-shear-stripped", "no-shear-full-loop") {
         println!("gamma_s = 0 scene, stripped / full shear loop speed: {r:.3}");
+    }
+    for (n, speed) in call_speeds {
+        println!(
+            "N = {n}: calls of a sampling interval / whole cycles speed (in one process): \
+             {speed:.3}"
+        );
     }
     for wide in ["vectors-avx2", "vectors-avx512"] {
         if let Some(r) = ratio(wide, "vectors-baseline") {

@@ -1,7 +1,7 @@
 //! Checkpoints: a run continued from its state at any boundary (settling, the transient, the
 //! averaging window, inside a block, with snapshots and trajectories, a large system kept in cell
-//! order) gives the output of the run that was not interrupted, to the bit; a checkpoint of
-//! another packing is refused.
+//! order) gives the output of the run that was not interrupted, to the bit, and so do the step
+//! loop's calls of any length; a checkpoint of another packing is refused.
 
 use beltsim_physics::*;
 
@@ -106,6 +106,42 @@ fn continuation_is_bit_identical_at_every_kind_of_boundary() {
         assert_eq!(
             heard, blocks_after,
             "{what}: blocks completed after the checkpoint"
+        );
+    }
+}
+
+/// The step loop's own calls are boundaries too: a cycle of shaking in one call of `advance`, in
+/// calls of a sampling interval (as a run calls it between its samples) and in calls of 1 and
+/// 7 steps leaves the same state, to the bit, with the same number of list builds.
+#[test]
+fn calls_of_the_step_loop_of_any_length_give_the_same_bits() {
+    let (m, p) = short(200, 20.0, 4);
+    let shaken = |calls: &[u64]| {
+        let mut sim = Simulation::new(m.clone(), p.clone()).expect("setup");
+        sim.settle(&mut |_| {}).expect("settling");
+        sim.start_shaking();
+        let cycle = sim.steps_per_cycle();
+        let mut done = 0;
+        for &k in calls.iter().cycle() {
+            let k = k.min(cycle - done);
+            sim.advance(k).expect("shaking");
+            done += k;
+            if done == cycle {
+                break;
+            }
+        }
+        (bytes(&sim.state()), sim.list_builds())
+    };
+    let (whole, builds) = shaken(&[u64::MAX]);
+    assert!(builds > 10, "{builds} list builds in a cycle");
+    let cycle = Simulation::new(m.clone(), p.clone())
+        .expect("setup")
+        .steps_per_cycle();
+    let interval = cycle / p.samples_per_cycle;
+    for calls in [&[interval][..], &[1], &[7, 1, 13]] {
+        assert!(
+            shaken(calls) == (whole.clone(), builds),
+            "calls of {calls:?} steps"
         );
     }
 }
