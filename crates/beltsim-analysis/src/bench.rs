@@ -43,6 +43,32 @@ pub struct Measurement {
     list_builds_per_1000_steps: f64,
 }
 
+impl Measurement {
+    /// The measurement `name` of `sim`: `rates` (particle-steps/s) of `repetitions`, whose
+    /// median it reports, over `steps_timed` steps with `builds` list builds among them.
+    fn of(
+        name: String,
+        sim: &Simulation,
+        rates: &[f64],
+        (steps_timed, repetitions, builds): (u64, usize, u64),
+    ) -> Self {
+        let r = median(rates);
+        Self {
+            name,
+            n: sim.n(),
+            integrator: sim.protocol().scheme.name(),
+            shear_loop: sim.variant().shear,
+            obstacle_loop: sim.variant().obstacle,
+            vectors: sim.vectors(),
+            particle_steps_per_s: r,
+            ns_per_particle_step: 1e9 / r,
+            steps_timed,
+            repetitions,
+            list_builds_per_1000_steps: 1000.0 * builds as f64 / steps_timed as f64,
+        }
+    }
+}
+
 fn setup(c: &Case, quick: bool) -> Result<Simulation> {
     let mut m = Model::paper();
     m.count = c.n;
@@ -92,7 +118,7 @@ fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
         },
         quick,
     )?;
-    let interval = sampling_interval(&sim);
+    let interval = sim.steps_per_sample();
     let cycle = sim.steps_per_cycle();
     // About 7.5e7 particle-steps per way (1.5e7 quick), and at least four rounds of each kind
     // (two quick).
@@ -101,7 +127,7 @@ fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
     let rounds = ((per_way / (2.0 * (cycle * n as u64) as f64)).ceil() as usize).max(least);
     let rounds = rounds.div_ceil(2) * 2;
     let mut times: [Vec<f64>; 2] = Default::default();
-    let builds0 = sim_builds(&sim);
+    let mut builds = [0u64; 2];
     for r in 0..rounds {
         let mut round = [0.0f64; 2];
         let order = if r % 2 == 0 {
@@ -110,6 +136,7 @@ fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
             [1, 0, 0, 1]
         };
         for way in order {
+            let b0 = sim_builds(&sim);
             let t = Instant::now();
             if way == 0 {
                 sim.advance(cycle).context("benchmark run")?;
@@ -122,33 +149,25 @@ fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
                 }
             }
             round[way] += t.elapsed().as_secs_f64();
+            builds[way] += sim_builds(&sim) - b0;
         }
         for (t, r) in times.iter_mut().zip(round) {
             t.push(r);
         }
     }
-    let builds = sim_builds(&sim) - builds0;
     let block = 2.0 * (cycle * n as u64) as f64;
     let steps_timed = 2 * cycle * rounds as u64;
     let measurements = ["calls-whole", "calls-per-sample"]
         .iter()
-        .zip(&times)
-        .map(|(name, t)| {
+        .zip(times.iter().zip(builds))
+        .map(|(name, (t, b))| {
             let rates: Vec<f64> = t.iter().map(|s| block / s).collect();
-            let r = median(&rates);
-            Measurement {
-                name: format!("{name}-n{n}"),
-                n,
-                integrator: Scheme::Gear6.name(),
-                shear_loop: sim.variant().shear,
-                obstacle_loop: sim.variant().obstacle,
-                vectors: sim.vectors(),
-                particle_steps_per_s: r,
-                ns_per_particle_step: 1e9 / r,
-                steps_timed,
-                repetitions: rounds,
-                list_builds_per_1000_steps: 1000.0 * builds as f64 / (2 * steps_timed) as f64,
-            }
+            Measurement::of(
+                format!("{name}-n{n}"),
+                &sim,
+                &rates,
+                (steps_timed, rounds, b),
+            )
         })
         .collect();
     let kind = |k: usize| {
@@ -159,11 +178,6 @@ fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
         median(&r)
     };
     Ok((measurements, (kind(0) * kind(1)).sqrt()))
-}
-
-/// Steps between two samples of a run (a cycle's steps over the samples per cycle).
-fn sampling_interval(sim: &Simulation) -> u64 {
-    (sim.steps_per_cycle() / sim.protocol().samples_per_cycle.max(1)).max(1)
 }
 
 fn sim_builds(sim: &Simulation) -> u64 {
@@ -197,20 +211,8 @@ fn measure_group(cases: &[Case], quick: bool) -> Result<Vec<Measurement>> {
         .zip(sims.iter())
         .enumerate()
         .map(|(k, (c, sim))| {
-            let r = median(&rates[k]);
-            Measurement {
-                name: c.name.to_string(),
-                n: c.n,
-                integrator: c.scheme.name(),
-                shear_loop: sim.variant().shear,
-                obstacle_loop: sim.variant().obstacle,
-                vectors: sim.vectors(),
-                particle_steps_per_s: r,
-                ns_per_particle_step: 1e9 / r,
-                steps_timed: steps_timed[k],
-                repetitions: reps,
-                list_builds_per_1000_steps: 1000.0 * builds[k] as f64 / steps_timed[k] as f64,
-            }
+            let counts = (steps_timed[k], reps, builds[k]);
+            Measurement::of(c.name.to_string(), sim, &rates[k], counts)
         })
         .collect())
 }

@@ -450,8 +450,6 @@ impl Recorder {
         Ok(())
     }
 
-    /// The belt, a line across the box of width `width_d` at height `z_d` (`<d>`; a 2D view's
-    /// y axis points down, so heights are drawn as -z).
     /// The fixed obstacle (`obstacle_m`: centre x, z and diameter, m; none: nothing logged) at
     /// `{base}/obstacle`, in `<d>` of `d` m, grey, static.
     fn obstacle(&self, base: &str, d: f64, obstacle_m: Option<[f64; 3]>) -> Result<()> {
@@ -469,6 +467,8 @@ impl Recorder {
             .map_err(rr)
     }
 
+    /// The belt, a line across the box of width `width_d` at height `z_d` (`<d>`; a 2D view's
+    /// y axis points down, so heights are drawn as -z).
     fn belt(&self, entity: String, width_d: f64, z_d: f64) -> Result<()> {
         let y = -z_d as f32;
         self.rec

@@ -254,6 +254,12 @@ impl Simulation {
     pub fn steps_per_cycle(&self) -> u64 {
         self.steps_per_cycle
     }
+
+    /// Steps of a sampling interval: a cycle's steps over the protocol's samples per cycle
+    /// (at least 1), settling's chunk between its tests.
+    pub fn steps_per_sample(&self) -> u64 {
+        (self.steps_per_cycle / self.protocol.samples_per_cycle.max(1)).max(1)
+    }
     /// The setup's stability analysis.
     pub fn stability(&self) -> &StabilityReport {
         &self.stability

@@ -134,10 +134,9 @@ fn calls_of_the_step_loop_of_any_length_give_the_same_bits() {
     };
     let (whole, builds) = shaken(&[u64::MAX]);
     assert!(builds > 10, "{builds} list builds in a cycle");
-    let cycle = Simulation::new(m.clone(), p.clone())
+    let interval = Simulation::new(m.clone(), p.clone())
         .expect("setup")
-        .steps_per_cycle();
-    let interval = cycle / p.samples_per_cycle;
+        .steps_per_sample();
     for calls in [&[interval][..], &[1], &[7, 1, 13]] {
         assert!(
             shaken(calls) == (whole.clone(), builds),

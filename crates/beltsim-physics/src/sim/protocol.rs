@@ -133,7 +133,7 @@ impl Simulation {
         cursor: &mut SettleCursor,
         observer: &mut dyn FnMut(Event<'_>),
     ) -> Result<Option<SettleOutcome>, Abort> {
-        let chunk = (self.steps_per_cycle / self.protocol.samples_per_cycle.max(1)).max(1);
+        let chunk = self.steps_per_sample();
         let max_steps = (self.protocol.settle_max_s / self.dt).ceil() as u64;
         loop {
             self.advance(chunk)?;
