@@ -128,11 +128,13 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
         i.belt_speed_m_s.max(i.drop_speed_m_s), i.overlap, i.limit, i.max_speed_m_s
     );
     println!(
-        "protocol         settle < {:.3e} m^2/s^2 (at most {} s, steps of {} dt = {:.6e} s), {} + {} cycles = {:.0} steps shaking",
+        "protocol         settle < {:.3e} m^2/s^2 (at most {} s, {} steps of {} dt = {:.6e} s, within its bound {:.4e} s), {} + {} cycles = {:.0} steps shaking",
         protocol.settle_threshold_m2_s2,
         protocol.settle_max_s,
+        r.settle_scheme.name(),
         r.settle_dt_multiple,
         r.settle_dt_s,
+        r.settle_max_stable_dt_s,
         protocol.transient_cycles,
         protocol.average_cycles,
         steps

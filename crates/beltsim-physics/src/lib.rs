@@ -40,7 +40,7 @@ mod vectors;
 pub use error::{Abort, AbortKind, Phase, SetupError};
 pub use model::{
     Belt, ContactLaw, Guards, Model, Obstacle, ObstacleMass, Protocol, Recording, Scheme,
-    SettleStep, SizeDraw, TimeStep, WallMass,
+    SettleScheme, SettleStep, SizeDraw, TimeStep, WallMass,
 };
 pub use observe::{Block, Series, Snapshot, Trajectory};
 pub use resources::Resources;

@@ -209,11 +209,34 @@ pub enum TimeStep {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SettleStep {
-    /// The largest multiple within `auto_stability_fraction` of the stability bound, and at
-    /// least 1 (the default; at the paper's scene 1 at 20 Hz, 2 at 40 Hz, 4 at 80 Hz).
+    /// The largest multiple within `auto_stability_fraction` of the stability bound of
+    /// settling's scheme, and at least 1 (the default; at the paper's scene 3 at 20 Hz, 6 at
+    /// 40 Hz, 12 at 80 Hz by velocity Verlet, 1, 2 and 4 by Gear 6).
     Auto,
     /// This multiple (at least 1; 1 settles at the run's step).
     Multiple(u64),
+}
+
+/// Integration scheme of settling: the bed falls onto the belt at rest, and only the bed it
+/// settles into matters (the transient cycles forget it), so the scheme need not be the run's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SettleScheme {
+    /// Velocity Verlet (the default): stable to about three times Gear 6's step on the paper's
+    /// scene, and cheaper per step, so that the bed settles in about a third of the steps.
+    Verlet,
+    /// The run's own scheme ([`Protocol::scheme`]).
+    Run,
+}
+
+impl SettleScheme {
+    /// The scheme settling integrates with, for a run integrated with `run`.
+    pub fn scheme(self, run: Scheme) -> Scheme {
+        match self {
+            SettleScheme::Verlet => Scheme::Verlet,
+            SettleScheme::Run => run,
+        }
+    }
 }
 
 /// What to record besides the profiles.
@@ -290,6 +313,8 @@ pub struct Protocol {
     pub auto_stability_fraction: Real,
     /// Time step of settling (default [`SettleStep::Auto`]).
     pub settle_step: SettleStep,
+    /// Integration scheme of settling (default [`SettleScheme::Verlet`]).
+    pub settle_scheme: SettleScheme,
     /// Random seed: placement and diameters.
     pub seed: u64,
     /// How the diameters are drawn (default [`SizeDraw::Independent`]).
@@ -351,8 +376,8 @@ impl Model {
 }
 
 impl Protocol {
-    /// The paper's protocol (MODEL.md defaults): Gear 6-value, dt = 1/(2000 f) (settling at the
-    /// largest multiple of it within half the stability bound), settle below
+    /// The paper's protocol (MODEL.md defaults): Gear 6-value, dt = 1/(2000 f) (settling by
+    /// velocity Verlet at the largest multiple of it within half its stability bound), settle below
     /// 1e-4 g`<d>` (m^2/s^2) within 5 s, 45 transient and 45 averaged cycles (9e4 steps each),
     /// blocks of one cycle, 100 samples per cycle, skin 0.4 `<d>`, bins of `<d>` up to 30 `<d>`,
     /// no trajectory, one snapshot.
@@ -364,6 +389,7 @@ impl Protocol {
             steps_per_contact: 50.0,
             auto_stability_fraction: 0.5,
             settle_step: SettleStep::Auto,
+            settle_scheme: SettleScheme::Verlet,
             seed: 1,
             size_draw: SizeDraw::Independent,
             settle_threshold_m2_s2: 1e-4 * model.gravity_m_s2 * d,

@@ -53,6 +53,9 @@ pub struct Simulation {
     stability: StabilityReport,
     /// Step-loop variant in use.
     variant: Variant,
+    /// Scheme integrating now: the run's (`variant.scheme`), or settling's while the bed
+    /// settles (`stability.settle_scheme`).
+    scheme: Scheme,
     /// Time step now (s): the run's, or settling's while the bed settles.
     dt: f64,
     /// Steps per belt cycle (the cycle is a whole number of steps).
@@ -215,6 +218,7 @@ impl Simulation {
             vectors: Vectors::detect(),
             stability,
             variant,
+            scheme: variant.scheme,
             dt,
             steps_per_cycle,
             model,
@@ -435,7 +439,7 @@ impl Simulation {
             return false;
         }
         let ratio = dt / self.dt;
-        let values = crate::integrator::values(self.variant.scheme);
+        let values = crate::integrator::values(self.scheme);
         for axis in [&mut self.xs, &mut self.zs] {
             let mut factor = 1.0;
             for r in &mut axis.r[1..values] {
@@ -458,10 +462,32 @@ impl Simulation {
         self.force_params.damping_shear_over_dt = c.damping_shear_per_s / dt;
     }
 
+    /// Integrate with `scheme` from now on. Where it keeps fewer scaled derivatives than the
+    /// scheme before, those it does not keep are zeroed, so that the scheme after it, when it
+    /// keeps more, starts them from rest (as a run starts from the placement) rather than from
+    /// values left behind before the one between.
+    pub(super) fn switch_scheme(&mut self, scheme: Scheme) {
+        if scheme == self.scheme {
+            return;
+        }
+        let kept = crate::integrator::values(scheme);
+        for axis in [&mut self.xs, &mut self.zs] {
+            axis.r[kept..].iter_mut().for_each(|r| r.fill(0.0));
+        }
+        self.scheme = scheme;
+    }
+
+    /// The scheme integrating now: settling's ([`StabilityReport::settle_scheme`]) from the
+    /// start of settling to the start of shaking, the run's otherwise.
+    pub fn scheme(&self) -> Scheme {
+        self.scheme
+    }
+
     /// Start the belt: the shaking phase begins at t = 0 (phase 0 of eq. 1), at the run's time
-    /// step.
+    /// step and with the run's scheme.
     pub fn start_shaking(&mut self) {
         self.rescale_time_step(self.stability.dt_s);
+        self.switch_scheme(self.variant.scheme);
         self.phase = Phase::Shake;
         self.belt_on = true;
         self.step = 0;

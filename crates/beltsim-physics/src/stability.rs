@@ -193,6 +193,13 @@ pub struct StabilityReport {
     pub dt_s: f64,
     /// Steps per belt cycle at that step.
     pub steps_per_cycle: u64,
+    /// Settling's scheme ([`crate::SettleScheme`] resolved against the run's).
+    pub settle_scheme: Scheme,
+    /// Smallest of the cases' bounds for settling's scheme (s): `max_stable_dt_s` where it is
+    /// the run's.
+    pub settle_max_stable_dt_s: f64,
+    /// The case that sets it.
+    pub settle_limiting_case: String,
     /// Settling's time step, a whole multiple of `dt_s` ([`crate::SettleStep`]).
     pub settle_dt_multiple: u64,
     /// Settling's time step, `settle_dt_multiple dt_s` (s).
@@ -493,10 +500,10 @@ impl std::fmt::Display for Refusal {
                  of the contact '{}': use a multiple of at most {}, or \"auto\"",
                 r.settle_dt_multiple,
                 r.settle_dt_s,
-                r.scheme.name(),
-                r.max_stable_dt_s,
-                r.limiting_case,
-                ((r.max_stable_dt_s / r.dt_s).floor() as u64).max(1)
+                r.settle_scheme.name(),
+                r.settle_max_stable_dt_s,
+                r.settle_limiting_case,
+                ((r.settle_max_stable_dt_s / r.dt_s).floor() as u64).max(1)
             );
         }
         let case = r.cases.iter().find(|c| c.name == r.limiting_case);
@@ -568,23 +575,9 @@ pub fn analyze(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Re
     })
 }
 
-/// The inputs of an analysis and its answer.
-type Analysed = (Model, Protocol, Result<StabilityReport, Refusal>);
-
-/// [`analyze`] without the memo.
-fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Refusal> {
-    let scheme = protocol.scheme;
-    let coordination = protocol.guards.coordination;
-    let damping_coordination = protocol.guards.damping_coordination;
-    let cases = contact_cases(
-        model,
-        scheme,
-        Coordination {
-            contacts: coordination,
-            dashpots: damping_coordination,
-        },
-    );
-    let (limiting_case, max_dt) = cases
+/// The case with the smallest bound among `cases`, and that bound (s; infinite for none).
+fn limiting(cases: &[ContactCase]) -> (String, f64) {
+    cases
         .iter()
         .map(|c| (c.name.clone(), c.max_stable_dt_s))
         .fold((String::new(), f64::INFINITY), |acc, c| {
@@ -593,7 +586,29 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
             } else {
                 acc
             }
-        });
+        })
+}
+
+/// The inputs of an analysis and its answer.
+type Analysed = (Model, Protocol, Result<StabilityReport, Refusal>);
+
+/// [`analyze`] without the memo.
+fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport, Refusal> {
+    let scheme = protocol.scheme;
+    let coordination = protocol.guards.coordination;
+    let damping_coordination = protocol.guards.damping_coordination;
+    let coordination_factors = Coordination {
+        contacts: coordination,
+        dashpots: damping_coordination,
+    };
+    let cases = contact_cases(model, scheme, coordination_factors);
+    let (limiting_case, max_dt) = limiting(&cases);
+    let settle_scheme = protocol.settle_scheme.scheme(scheme);
+    let (settle_limiting_case, settle_max_dt) = if settle_scheme == scheme {
+        (limiting_case.clone(), max_dt)
+    } else {
+        limiting(&contact_cases(model, settle_scheme, coordination_factors))
+    };
     let shortest_contact_s = cases
         .iter()
         .map(|c| {
@@ -615,8 +630,8 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
     let settle_dt_multiple = match protocol.settle_step {
         SettleStep::Multiple(k) => k.max(1),
         // `max(1.0)` before the cast: a bound below dt, or none (NaN), settles at dt.
-        SettleStep::Auto if max_dt.is_finite() => {
-            (protocol.auto_stability_fraction * max_dt / dt_s)
+        SettleStep::Auto if settle_max_dt.is_finite() => {
+            (protocol.auto_stability_fraction * settle_max_dt / dt_s)
                 .floor()
                 .max(1.0) as u64
         }
@@ -630,6 +645,9 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
         cases,
         dt_s,
         steps_per_cycle,
+        settle_scheme,
+        settle_max_stable_dt_s: settle_max_dt,
+        settle_limiting_case,
         settle_dt_multiple,
         settle_dt_s,
         max_stable_dt_s: max_dt,
@@ -647,7 +665,7 @@ fn analyze_afresh(model: &Model, protocol: &Protocol) -> Result<StabilityReport,
         });
     }
     // Only a multiple asked for can be past the bound: "auto" stays within it, or at dt.
-    if protocol.guards.check_stability && settle_dt_s > max_dt {
+    if protocol.guards.check_stability && settle_dt_s > settle_max_dt {
         return Err(Refusal {
             report: Box::new(report),
             kind: RefusalKind::SettleTimeStep,

@@ -20,7 +20,8 @@ fn short(count: usize, width_d: f64, seed: u64) -> (Model, Protocol) {
     m.width_m = width_d * m.mean_diameter_m;
     let mut p = Protocol::paper(&m);
     p.seed = seed;
-    p.settle_max_s = 0.15;
+    // Settling reports (a checkpoint boundary) every cycle's steps, 2000 steps of 6 dt = 0.15 s.
+    p.settle_max_s = 0.3;
     p.transient_cycles = 4;
     p.average_cycles = 6;
     p.block_cycles = 2;

@@ -14,55 +14,112 @@ fn paper_at(f: f64) -> (Model, Protocol) {
     (m, p)
 }
 
-/// "auto": the largest multiple of dt = 1/(2000 f) within half the paper scene's stability
-/// bound, 5.2119e-5 s (`beltsim check`): 2.6e-5 s is 1.04 dt at 20 Hz, 2.08 dt at 40 Hz and
-/// 4.17 dt at 80 Hz.
+/// "auto": the largest multiple of dt = 1/(2000 f) within half the stability bound of
+/// settling's scheme. Velocity Verlet's (the default) is 1.5199e-4 s on the paper's scene
+/// (`beltsim check`), about three times Gear 6's 5.2119e-5 s, which still bounds the run's dt:
+/// 7.6e-5 s is 3.04 dt at 20 Hz, 6.08 dt at 40 Hz and 12.16 dt at 80 Hz. Settled with the
+/// run's Gear 6 ("run"), 2.6e-5 s is 1.04, 2.08 and 4.17 dt.
 #[test]
 fn auto_settles_at_the_largest_multiple_within_half_the_bound() {
-    for (f, k) in [(20.0, 1), (40.0, 2), (80.0, 4)] {
-        let (m, p) = paper_at(f);
+    for (f, verlet, gear6) in [(20.0, 3, 1), (40.0, 6, 2), (80.0, 12, 4)] {
+        let (m, mut p) = paper_at(f);
         let r = stability::analyze(&m, &p).expect("stable");
         assert!(
             (r.max_stable_dt_s - 5.2119e-5).abs() < 1e-8,
             "{}",
             r.max_stable_dt_s
         );
-        assert_eq!(r.settle_dt_multiple, k, "at {f} Hz");
-        assert_eq!(r.settle_dt_s, k as f64 * r.dt_s);
+        assert_eq!(r.settle_scheme, Scheme::Verlet);
+        assert!(
+            (r.settle_max_stable_dt_s - 1.5199e-4).abs() < 1e-8,
+            "{}",
+            r.settle_max_stable_dt_s
+        );
+        assert_eq!(r.settle_dt_multiple, verlet, "at {f} Hz");
+        assert_eq!(r.settle_dt_s, verlet as f64 * r.dt_s);
         assert_eq!(r.dt_s, 1.0 / (2000.0 * f));
+        p.settle_scheme = SettleScheme::Run;
+        let r = stability::analyze(&m, &p).expect("stable");
+        assert_eq!(r.settle_scheme, Scheme::Gear6);
+        assert_eq!(r.settle_max_stable_dt_s, r.max_stable_dt_s);
+        assert_eq!(r.settle_limiting_case, r.limiting_case);
+        assert_eq!(r.settle_dt_multiple, gear6, "at {f} Hz, settled by Gear 6");
     }
 }
 
-/// A multiple asked for is checked against the bound: 4 dt = 5.0e-5 s at 40 Hz is within it,
-/// 5 dt = 6.25e-5 s is past it and refused (unless the check is off); 1 settles at dt.
+/// A multiple asked for is checked against the bound of settling's scheme: at 40 Hz, 12 dt =
+/// 1.5e-4 s is within velocity Verlet's, 13 dt = 1.625e-4 s is past it and refused (unless the
+/// check is off); settled by the run's Gear 6, 4 dt = 5.0e-5 s is within its bound and 5 dt is
+/// refused; 1 settles at dt.
 #[test]
 fn a_multiple_past_the_bound_is_refused() {
-    let (m, mut p) = paper_at(40.0);
-    p.settle_step = SettleStep::Multiple(4);
-    let r = stability::analyze(&m, &p).expect("4 dt is stable");
-    assert_eq!(r.settle_dt_s, 5.0e-5);
-    p.settle_step = SettleStep::Multiple(5);
-    let e = stability::analyze(&m, &p).expect_err("5 dt is past the bound");
-    assert_eq!(e.kind, RefusalKind::SettleTimeStep);
-    let msg = e.to_string();
-    assert!(msg.contains("at most 4"), "{msg}");
-    assert!(Simulation::new(m.clone(), p.clone()).is_err());
-    p.guards.check_stability = false;
-    assert_eq!(
-        stability::analyze(&m, &p)
-            .expect("unchecked")
-            .settle_dt_multiple,
-        5
-    );
-    p.settle_step = SettleStep::Multiple(1);
-    p.guards.check_stability = true;
-    let r = stability::analyze(&m, &p).expect("dt");
-    assert_eq!(r.settle_dt_s, r.dt_s);
+    for (settle_scheme, within, name) in [
+        (SettleScheme::Verlet, 12, "verlet"),
+        (SettleScheme::Run, 4, "gear6"),
+    ] {
+        let (m, mut p) = paper_at(40.0);
+        p.settle_scheme = settle_scheme;
+        p.settle_step = SettleStep::Multiple(within);
+        let r = stability::analyze(&m, &p).expect("within the bound");
+        assert_eq!(r.settle_dt_s, within as f64 * 1.25e-5);
+        p.settle_step = SettleStep::Multiple(within + 1);
+        let e = stability::analyze(&m, &p).expect_err("past the bound");
+        assert_eq!(e.kind, RefusalKind::SettleTimeStep);
+        let msg = e.to_string();
+        assert!(msg.contains(&format!("at most {within}")), "{msg}");
+        assert!(
+            msg.contains(&format!("the {name} stability bound")),
+            "{msg}"
+        );
+        assert!(Simulation::new(m.clone(), p.clone()).is_err());
+        p.guards.check_stability = false;
+        assert_eq!(
+            stability::analyze(&m, &p)
+                .expect("unchecked")
+                .settle_dt_multiple,
+            within + 1
+        );
+        p.settle_step = SettleStep::Multiple(1);
+        p.guards.check_stability = true;
+        let r = stability::analyze(&m, &p).expect("dt");
+        assert_eq!(r.settle_dt_s, r.dt_s);
+    }
 }
 
-/// A disc in free fall, far from the belt, through settling at 3 dt and shaking at dt: the
-/// Gear 6-value predictor is exact for a parabola, so z = z0 - g t^2 / 2 and v = -g t hold to
-/// rounding across both changes of step (the scaled derivatives rescaled by 3^k and 3^-k).
+/// Settling's bed does not depend on the run's scheme: a Gear 6 run settled by velocity Verlet
+/// (the default) and a Verlet run settled by its own scheme settle into the same bed, to the
+/// bit; then each shakes with its own scheme.
+#[test]
+fn the_settled_bed_is_the_same_for_every_run_scheme() {
+    let settled = |scheme: Scheme, settle_scheme: SettleScheme| {
+        let (m, mut p) = paper_at(40.0);
+        p.scheme = scheme;
+        p.settle_scheme = settle_scheme;
+        p.settle_max_s = 0.1;
+        let mut sim = Simulation::new(m, p).expect("setup");
+        let out = sim.settle(&mut |_| {}).expect("settle");
+        assert_eq!(sim.scheme(), Scheme::Verlet);
+        let bed: Vec<(f64, f64)> = (0..sim.n()).map(|i| sim.position(i)).collect();
+        let speeds: Vec<(f64, f64)> = (0..sim.n()).map(|i| sim.velocity(i)).collect();
+        sim.start_shaking();
+        assert_eq!(sim.scheme(), scheme);
+        (out.steps, bed, speeds, sim)
+    };
+    let (steps_g6, bed_g6, v_g6, mut g6) = settled(Scheme::Gear6, SettleScheme::Verlet);
+    let (steps_vv, bed_vv, v_vv, _) = settled(Scheme::Verlet, SettleScheme::Run);
+    assert_eq!(steps_g6, steps_vv);
+    assert_eq!(steps_g6, 1340, "0.1 s of 6 dt = 75 us");
+    assert!(bed_g6 == bed_vv, "the settled beds differ");
+    assert!(v_g6 == v_vv, "the settled velocities differ");
+    // The bed at 0.1 s is still moving (it settles at about 0.23 s): a real state to hand on.
+    assert!(v_g6.iter().any(|&(vx, vz)| vx.hypot(vz) > 1e-3));
+    g6.advance(2000).expect("a cycle of Gear 6 shaking");
+}
+
+/// A disc in free fall, far from the belt, through settling at 3 dt (velocity Verlet) and
+/// shaking at dt (Gear 6): both are exact for a parabola, so z = z0 - g t^2 / 2 and v = -g t
+/// hold to rounding across both changes of step and scheme (the scaled derivatives rescaled by
+/// 3^k and 3^-k).
 #[test]
 fn free_fall_is_exact_across_the_change_of_step() {
     let (m, mut p) = paper_at(40.0);

@@ -4,7 +4,8 @@
 use beltsim_physics as phys;
 
 use crate::schema::{
-    DampingUnits, DtName, DtSpec, ObstacleMass, Scene, SchemeSpec, SettleDtSpec, SizeDraw, WallMass,
+    DampingUnits, DtName, DtSpec, ObstacleMass, Scene, SchemeSpec, SettleDtSpec, SettleSchemeSpec,
+    SizeDraw, WallMass,
 };
 
 impl Scene {
@@ -83,6 +84,10 @@ impl Scene {
             settle_step: match integrator.settle_dt_multiple {
                 SettleDtSpec::Multiple(k) => phys::SettleStep::Multiple(k),
                 SettleDtSpec::Named(_) => phys::SettleStep::Auto,
+            },
+            settle_scheme: match integrator.settle_scheme {
+                SettleSchemeSpec::Verlet => phys::SettleScheme::Verlet,
+                SettleSchemeSpec::Run => phys::SettleScheme::Run,
             },
             seed: protocol_spec.seed,
             size_draw: match p.size_draw {

@@ -271,6 +271,16 @@ impl TryFrom<StepValue> for SettleDtSpec {
     }
 }
 
+/// `settle_scheme`: the scheme settling integrates with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SettleSchemeSpec {
+    /// Velocity Verlet (default).
+    Verlet,
+    /// The run's `scheme`.
+    Run,
+}
+
 /// `[integrator]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -287,8 +297,13 @@ pub struct IntegratorSpec {
     pub auto_stability_fraction: f64,
     /// Settling's time step as a whole multiple of `dt_s` (the belt rests then, and the
     /// transient forgets the settled bed): a number (1: the run's step), or "auto" (default:
-    /// the largest multiple within `auto_stability_fraction` of the stability bound, at least 1).
+    /// the largest multiple within `auto_stability_fraction` of the stability bound of
+    /// `settle_scheme`, at least 1).
     pub settle_dt_multiple: SettleDtSpec,
+    /// Settling's scheme: "verlet" (default: the bed settles in about a third of the steps of
+    /// Gear 6 at the paper's scene, and the transient forgets how it settled) or "run" (the
+    /// run's `scheme`).
+    pub settle_scheme: SettleSchemeSpec,
     /// Contacts adding up along one line in the stability check (default 2).
     pub coordination: f64,
     /// Dashpots adding up on one disc in the pure-damping bound of the stability check
@@ -306,6 +321,7 @@ impl Default for IntegratorSpec {
             steps_per_contact: 50.0,
             auto_stability_fraction: 0.5,
             settle_dt_multiple: SettleDtSpec::Named(SettleDtName::Auto),
+            settle_scheme: SettleSchemeSpec::Verlet,
             coordination: phys::Guards::default().coordination,
             damping_coordination: phys::Guards::default().damping_coordination,
             check_stability: true,

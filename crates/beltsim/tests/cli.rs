@@ -126,7 +126,11 @@ fn aborted_run_exits_non_zero_and_writes_no_result() {
         String::from_utf8_lossy(&o.stderr)
     );
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("run aborted while settling at step"), "{e}");
+    // Settling (velocity Verlet, stable at this dt) is not where it fails: the run's Gear 6 is.
+    assert!(
+        e.contains("run aborted while shaking at step") && e.contains("past its stability bound"),
+        "{e}"
+    );
     assert!(!out.join("result.json").exists());
 }
 

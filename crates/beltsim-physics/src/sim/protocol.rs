@@ -105,11 +105,12 @@ impl Simulation {
         }
     }
 
-    /// Enter the settling phase: the belt at rest, settling's time step; returns the cursor of
-    /// its start.
+    /// Enter the settling phase: the belt at rest, settling's scheme and time step; returns the
+    /// cursor of its start.
     pub(super) fn begin_settling(&mut self) -> SettleCursor {
         self.phase = Phase::Settle;
         self.belt_on = false;
+        self.switch_scheme(self.stability.settle_scheme);
         if self.rescale_time_step(self.stability.settle_dt_s) {
             self.reset_ledger();
         }

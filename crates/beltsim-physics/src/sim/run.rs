@@ -126,8 +126,11 @@ impl Run {
             Stage::Settling { .. } if sim.belt_on => {
                 return Err("a settling stage with the belt moving".into());
             }
-            // The state was saved at settling's time step.
-            Stage::Settling { .. } => sim.set_time_step_constants(sim.stability.settle_dt_s),
+            // The state was saved at settling's time step, with settling's scheme.
+            Stage::Settling { .. } => {
+                sim.scheme = sim.stability.settle_scheme;
+                sim.set_time_step_constants(sim.stability.settle_dt_s);
+            }
             _ => {}
         }
         Ok(Self {

@@ -40,7 +40,8 @@ impl Simulation {
         self.vectors = v.min(Vectors::detect());
     }
 
-    /// Advance by `steps` steps with the variant chosen at setup.
+    /// Advance by `steps` steps with the variant chosen at setup, integrating with the scheme of
+    /// the moment ([`Simulation::scheme`]: settling's while the bed settles).
     pub fn advance(&mut self, steps: u64) -> Result<(), Abort> {
         let _ftz = FlushDenormals::new();
         let v = self.variant;
@@ -54,7 +55,7 @@ impl Simulation {
                 }
             };
         }
-        match v.scheme {
+        match self.scheme {
             Scheme::Gear6 => go!(G6),
             Scheme::Gear5 => go!(G5),
             Scheme::Verlet => go!(Vv),
