@@ -5,12 +5,13 @@
 //! in against the one without) run in alternation within one invocation, so that the ratio is
 //! measured side by side on a noisy machine. The calls of a run (`calls-*`) are measured within
 //! one simulation, the two ways of calling alternated along its trajectory
-//! (`measure_calls`).
+//! (`measure_calls`); settling by each scheme against shaking in one process
+//! (`measure_settling`, `settle-*`).
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use beltsim_physics::{Model, Protocol, Scheme, Simulation, Vectors};
+use beltsim_physics::{Model, Protocol, Scheme, SettleScheme, Simulation, Vectors};
 use beltsim_stats::median;
 use serde::Serialize;
 
@@ -180,6 +181,107 @@ fn measure_calls(n: usize, quick: bool) -> Result<(Vec<Measurement>, f64)> {
     Ok((measurements, (kind(0) * kind(1)).sqrt()))
 }
 
+/// Settling against shaking, in one process at N discs on the paper's scene: rounds of a bed
+/// settled by velocity Verlet (the default), one settled by Gear 6 (`SettleScheme::Run`), each
+/// from the placement, and two belt cycles of a shaken bed, in the orders V G S S G V and
+/// S G V V G S. Each settling's time is put in shaken steps (its time over a shaken step's in
+/// the same round); the protocol's steps at the kernel's own rates come to `(S + T) / (S' + T)`
+/// of its shaken rate, for `S` settling steps worth `S'` shaken ones and `T` shaking steps (the
+/// paper's 45 + 45 cycles). Returns the measurements (settling's rates the medians over rounds)
+/// and, per settling scheme, its steps, its median cost in shaken steps and that fraction.
+fn measure_settling(n: usize, quick: bool) -> Result<(Vec<Measurement>, Vec<SettleCost>)> {
+    let case = Case {
+        n,
+        width_d: n as f64 / 10.0,
+        ..paper("settling", Scheme::Gear6)
+    };
+    let mut shaken = setup(&case, quick)?;
+    let cycle = shaken.steps_per_cycle();
+    let shaking = (shaken.protocol().transient_cycles + shaken.protocol().average_cycles) * cycle;
+    let schemes = [SettleScheme::Verlet, SettleScheme::Run];
+    let fresh = |s: SettleScheme| -> Result<Simulation> {
+        let mut m = Model::paper();
+        m.count = n;
+        m.width_m = case.width_d * m.mean_diameter_m;
+        let mut p = Protocol::paper(&m);
+        p.settle_scheme = s;
+        Simulation::new(m, p).context("bench scene")
+    };
+    let rounds = if quick { 4 } else { 12 };
+    // Per scheme: settling's steps, its time per round, and per round its cost in shaken steps.
+    let mut steps = [0u64; 2];
+    let mut times: [Vec<f64>; 2] = Default::default();
+    let mut costs: [Vec<f64>; 2] = Default::default();
+    let mut shaken_rates = Vec::new();
+    for r in 0..rounds {
+        let order: [usize; 6] = if r % 2 == 0 {
+            [0, 1, 2, 2, 1, 0]
+        } else {
+            [2, 1, 0, 0, 1, 2]
+        };
+        let mut t = [0.0f64; 3];
+        for k in order {
+            if k == 2 {
+                let t0 = Instant::now();
+                shaken.advance(cycle).context("benchmark run")?;
+                t[2] += t0.elapsed().as_secs_f64();
+            } else {
+                let mut sim = fresh(schemes[k])?;
+                let t0 = Instant::now();
+                let out = sim.settle(&mut |_| {}).context("settling")?;
+                t[k] += t0.elapsed().as_secs_f64();
+                steps[k] = out.steps;
+            }
+        }
+        let shaken_step = t[2] / (2 * cycle) as f64;
+        shaken_rates.push((2 * cycle * n as u64) as f64 / t[2]);
+        for k in 0..2 {
+            times[k].push(0.5 * t[k]);
+            costs[k].push(0.5 * t[k] / shaken_step);
+        }
+    }
+    let mut measurements = Vec::new();
+    let mut summary = Vec::new();
+    for (k, s) in schemes.iter().enumerate() {
+        let sim = fresh(*s)?;
+        let name = sim.stability().settle_scheme.name();
+        let rates: Vec<f64> = times[k]
+            .iter()
+            .map(|t| (steps[k] * n as u64) as f64 / t)
+            .collect();
+        measurements.push(Measurement::of(
+            format!("settle-{name}-n{n}"),
+            &sim,
+            &rates,
+            (steps[k], rounds, 0),
+        ));
+        let cost = median(&costs[k]);
+        summary.push(SettleCost {
+            scheme: name,
+            multiple: sim.stability().settle_dt_multiple,
+            steps: steps[k],
+            cost_in_shaken_steps: cost,
+            protocol_fraction: (steps[k] + shaking) as f64 / (cost + shaking as f64),
+        });
+    }
+    measurements.push(Measurement::of(
+        format!("settling-shaken-n{n}"),
+        &shaken,
+        &shaken_rates,
+        (2 * cycle * rounds as u64, rounds, 0),
+    ));
+    Ok((measurements, summary))
+}
+
+/// What one settling scheme costs ([`measure_settling`]).
+struct SettleCost {
+    scheme: &'static str,
+    multiple: u64,
+    steps: u64,
+    cost_in_shaken_steps: f64,
+    protocol_fraction: f64,
+}
+
 fn sim_builds(sim: &Simulation) -> u64 {
     sim.list_builds()
 }
@@ -310,6 +412,16 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
             call_speeds.push((n, speed));
         }
     }
+    let mut settle_costs = Vec::new();
+    let names = "settle-verlet-n200 settle-gear6-n200 settling-shaken-n200";
+    if filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f))) {
+        if !json {
+            eprintln!("measuring {names} (in one process) ...");
+        }
+        let (m, costs) = measure_settling(200, quick)?;
+        all.extend(m);
+        settle_costs = costs;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&all)?);
         return Ok(());
@@ -350,6 +462,13 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
         println!(
             "N = {n}: calls of a sampling interval / whole cycles speed (in one process): \
              {speed:.3}"
+        );
+    }
+    for c in settle_costs {
+        println!(
+            "N = 200: settling by {} ({} steps of {} dt) costs {:.0} shaken steps (in one \
+             process); the protocol's steps at the kernel's rates: {:.3} of its shaken rate",
+            c.scheme, c.steps, c.multiple, c.cost_in_shaken_steps, c.protocol_fraction
         );
     }
     for wide in ["vectors-avx2", "vectors-avx512"] {
