@@ -15,7 +15,12 @@ use serde::Serialize;
 use crate::integrator::{correct_one, predict_one, values};
 use crate::model::{effective_mass, Model, Protocol, Scheme, SettleStep, TimeStep, LATTICE_PITCH};
 
+mod march;
 mod verdict;
+
+use march::gallop_bound;
+#[cfg(test)]
+use march::march_bound;
 
 /// Spectral radius tolerance: a pure-damping map has an exact eigenvalue 1 (the neutral
 /// position mode), so "stable" means `rho <= 1 + RHO_TOL`.
@@ -115,43 +120,7 @@ fn qr_stable(scheme: Scheme, m: &[[f64; 6]; 6]) -> bool {
 /// Largest `dt` such that every step in `(0, dt]` is stable for the contact `(w, gamma)`
 /// (1/s, 1/s). Returns infinity for a contact with neither spring nor damping.
 pub fn max_stable_dt(scheme: Scheme, w: f64, gamma: f64) -> f64 {
-    march_bound(w, gamma, |dt| is_stable(scheme, w, gamma, dt))
-}
-
-/// [`max_stable_dt`] with the test `stable(dt)`.
-fn march_bound(w: f64, gamma: f64, stable: impl Fn(f64) -> bool) -> f64 {
-    let rate = w.max(gamma);
-    if rate <= 0.0 {
-        return f64::INFINITY;
-    }
-    // March out along the ray (w dt, gamma dt) from rate*dt = 1e-2 (far inside every scheme's
-    // region: the narrowest bound, Gear 6 under pure damping, is 0.17) in 1% steps, then bisect.
-    let mut lo = 1e-2 / rate;
-    let limit = 20.0 / rate;
-    let mut hi = lo;
-    while hi < limit {
-        hi = lo * 1.01;
-        if !stable(hi) {
-            break;
-        }
-        lo = hi;
-    }
-    if hi >= limit {
-        return lo;
-    }
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if mid == lo || mid == hi {
-            // Adjacent numbers: the rest of the 60 halvings would leave `lo` as it is.
-            break;
-        }
-        if stable(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    lo
+    gallop_bound(w, gamma, |dt| is_stable(scheme, w, gamma, dt))
 }
 
 /// A kind of contact the scene can produce, with its linear constants.

@@ -89,6 +89,46 @@ fn cheap_verdicts_agree_with_the_qr_and_the_bounds_are_its_bits() {
 }
 
 #[test]
+fn the_galloping_search_gives_the_bits_of_the_march_point_by_point() {
+    // On 1025 rays of every direction (and the axes), scaled from 1e-3 to 1e3: the same bits,
+    // every scheme's steps being stable up to its bound and unstable past it on each of them.
+    for scheme in [Scheme::Gear6, Scheme::Gear5, Scheme::Verlet] {
+        for k in 0..=1024 {
+            let angle = 0.5 * std::f64::consts::PI * k as f64 / 1024.0;
+            let scale = 10f64.powf(-3.0 + 6.0 * (k % 7) as f64 / 6.0);
+            let (w, gamma) = (scale * angle.cos(), scale * angle.sin());
+            let w = if k == 1024 { 0.0 } else { w };
+            let stable = |dt: f64| is_stable(scheme, w, gamma, dt);
+            let marched = march_bound(w, gamma, stable);
+            let galloped = gallop_bound(w, gamma, stable);
+            assert_eq!(
+                galloped.to_bits(),
+                marched.to_bits(),
+                "{scheme:?} ray {k}: {galloped} {marched}"
+            );
+            assert_eq!(
+                galloped.to_bits(),
+                max_stable_dt(scheme, w, gamma).to_bits()
+            );
+        }
+    }
+    // A test that is stable everywhere returns the grid's last point, at or past rate dt = 20;
+    // one stable nowhere past the start returns a bound within its first 1%.
+    for (w, gamma) in [(1.0, 0.0), (0.0, 3.0), (2.0, 5.0)] {
+        let all = gallop_bound(w, gamma, |_| true);
+        assert_eq!(all.to_bits(), march_bound(w, gamma, |_| true).to_bits());
+        let rate: f64 = f64::max(w, gamma);
+        assert!(all * rate >= 20.0 && all * rate < 20.2, "{all}");
+        let none = gallop_bound(w, gamma, |dt| dt * rate <= 1e-2);
+        assert_eq!(
+            none.to_bits(),
+            march_bound(w, gamma, |dt| dt * rate <= 1e-2).to_bits()
+        );
+        assert!((none * rate - 1e-2).abs() < 1e-15, "{none}");
+    }
+}
+
+#[test]
 fn fixed_size_radius_is_the_dynamic_one_to_the_bit() {
     // The stack matrices of `is_stable` against `spectral_radius(&amplification(..))`, on a
     // grid through and past every scheme's region (w dt, gamma dt in [0, 4]).
