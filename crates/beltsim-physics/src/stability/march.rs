@@ -60,8 +60,8 @@ pub(super) fn gallop_bound(w: f64, gamma: f64, stable: impl Fn(f64) -> bool) -> 
     bisect(grid[hi - 1], grid[hi], stable)
 }
 
-/// [`super::max_stable_dt`] by the march one grid point after the other, each tested in turn: the
-/// reference of [`gallop_bound`].
+/// [`super::max_stable_dt`] by the march one grid point after the other, each tested in
+/// turn: the reference of [`gallop_bound`].
 #[cfg(test)]
 pub(super) fn march_bound(w: f64, gamma: f64, stable: impl Fn(f64) -> bool) -> f64 {
     let grid = march_grid(w, gamma);
