@@ -6,12 +6,13 @@
 //! measured side by side on a noisy machine. The calls of a run (`calls-*`) are measured within
 //! one simulation, the two ways of calling alternated along its trajectory
 //! (`measure_calls`); settling by each scheme against shaking in one process
-//! (`measure_settling`, `settle-*`).
+//! (`measure_settling`, `settle-*`), and whole runs settled by each (`measure_protocol`,
+//! `protocol-*`).
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use beltsim_physics::{Model, Protocol, Scheme, SettleScheme, Simulation, Vectors};
+use beltsim_physics::{Model, Protocol, Run, Scheme, SettleScheme, Simulation, Stage, Vectors};
 use beltsim_stats::median;
 use serde::Serialize;
 
@@ -273,6 +274,72 @@ fn measure_settling(n: usize, quick: bool) -> Result<(Vec<Measurement>, Vec<Sett
     Ok((measurements, summary))
 }
 
+/// Whole runs of the paper's protocol (settling, 45 + 45 cycles, the default sampling) at N
+/// discs, settled by velocity Verlet and by Gear 6, alternated in one process in rounds of
+/// V G G V and G V V G, each round with the next seed (a run's cost per step depends on its
+/// trajectory, which the settled bed decides). Returns the two ways' measurements
+/// (particle-steps per second of the whole run, settling's steps counted, medians over runs)
+/// and, per way, the medians over rounds of its settling's and its shaking's wall time (s).
+fn measure_protocol(n: usize, quick: bool) -> Result<(Vec<Measurement>, [[f64; 2]; 2])> {
+    let fresh = |s: SettleScheme, seed: u64| -> Result<Simulation> {
+        let mut m = Model::paper();
+        m.count = n;
+        m.width_m = n as f64 / 10.0 * m.mean_diameter_m;
+        let mut p = Protocol::paper(&m);
+        p.settle_scheme = s;
+        p.seed = seed;
+        if quick {
+            p.transient_cycles = 3;
+            p.average_cycles = 3;
+        }
+        Simulation::new(m, p).context("bench scene")
+    };
+    let schemes = [SettleScheme::Verlet, SettleScheme::Run];
+    let rounds = if quick { 2 } else { 8 };
+    let mut rates: [Vec<f64>; 2] = Default::default();
+    let mut steps = [0u64; 2];
+    let mut phases: [[Vec<f64>; 2]; 2] = Default::default();
+    for r in 0..rounds {
+        let order = if r % 2 == 0 {
+            [0, 1, 1, 0]
+        } else {
+            [1, 0, 0, 1]
+        };
+        let mut t = [[0.0f64; 2]; 2];
+        for k in order {
+            let mut run = Run::new(fresh(schemes[k], 1 + r as u64)?);
+            let t0 = Instant::now();
+            while matches!(run.stage(), Stage::Settling { .. }) {
+                run.proceed(&mut |_| {}).context("benchmark settling")?;
+            }
+            let t1 = Instant::now();
+            let out = run.finish(&mut |_| {}).context("benchmark run")?;
+            let (settle, shake) = ((t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
+            t[k][0] += 0.5 * settle;
+            t[k][1] += 0.5 * shake;
+            steps[k] = out.steps;
+            rates[k].push((out.steps * n as u64) as f64 / (settle + shake));
+        }
+        for k in 0..2 {
+            phases[k][0].push(t[k][0]);
+            phases[k][1].push(t[k][1]);
+        }
+    }
+    let mut measurements = Vec::new();
+    for (k, s) in schemes.iter().enumerate() {
+        let sim = fresh(*s, 1)?;
+        let name = sim.stability().settle_scheme.name();
+        measurements.push(Measurement::of(
+            format!("protocol-settled-by-{name}-n{n}"),
+            &sim,
+            &rates[k],
+            (steps[k], 2 * rounds, 0),
+        ));
+    }
+    let med = |k: usize| [median(&phases[k][0]), median(&phases[k][1])];
+    Ok((measurements, [med(0), med(1)]))
+}
+
 /// What one settling scheme costs ([`measure_settling`]).
 struct SettleCost {
     scheme: &'static str,
@@ -422,6 +489,16 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
         all.extend(m);
         settle_costs = costs;
     }
+    let mut protocol_phases = None;
+    let names = "protocol-settled-by-verlet-n200 protocol-settled-by-gear6-n200";
+    if filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f))) {
+        if !json {
+            eprintln!("measuring {names} (in one process) ...");
+        }
+        let (m, phases) = measure_protocol(200, quick)?;
+        all.extend(m);
+        protocol_phases = Some(phases);
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&all)?);
         return Ok(());
@@ -469,6 +546,20 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
             "N = 200: settling by {} ({} steps of {} dt) costs {:.0} shaken steps (in one \
              process); the protocol's steps at the kernel's rates: {:.3} of its shaken rate",
             c.scheme, c.steps, c.multiple, c.cost_in_shaken_steps, c.protocol_fraction
+        );
+    }
+    if let Some([v, g]) = protocol_phases {
+        println!(
+            "N = 200: whole runs (in one process, medians over seeds): settled by verlet \
+             {:.3} s settling + {:.3} s shaking, by gear6 {:.3} s + {:.3} s; verlet / gear6: \
+             settling {:.3}, shaking {:.3}, whole {:.3}",
+            v[0],
+            v[1],
+            g[0],
+            g[1],
+            v[0] / g[0],
+            v[1] / g[1],
+            (v[0] + v[1]) / (g[0] + g[1])
         );
     }
     for wide in ["vectors-avx2", "vectors-avx512"] {
