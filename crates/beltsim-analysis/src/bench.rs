@@ -398,6 +398,16 @@ fn paper(name: &'static str, scheme: Scheme) -> Case {
     }
 }
 
+/// Whether the filter selects one of the measurements `names` (separated by spaces) of an
+/// in-process case; if so and not for JSON, says on stderr that they are being measured.
+fn wanted(filter: Option<&str>, json: bool, names: &str) -> bool {
+    let wanted = filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f)));
+    if wanted && !json {
+        eprintln!("measuring {names} (in one process) ...");
+    }
+    wanted
+}
+
 pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     // The step loop at each vector width the CPU runs, side by side.
     let widths: Vec<Case> = Vectors::available()
@@ -469,32 +479,32 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     }
     let mut call_speeds = Vec::new();
     for n in [200, 20_000] {
-        let names = format!("calls-whole-n{n} calls-per-sample-n{n}");
-        if filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f))) {
-            if !json {
-                eprintln!("measuring {names} (in one process) ...");
-            }
+        if wanted(
+            filter,
+            json,
+            &format!("calls-whole-n{n} calls-per-sample-n{n}"),
+        ) {
             let (m, speed) = measure_calls(n, quick)?;
             all.extend(m);
             call_speeds.push((n, speed));
         }
     }
     let mut settle_costs = Vec::new();
-    let names = "settle-verlet-n200 settle-gear6-n200 settling-shaken-n200";
-    if filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f))) {
-        if !json {
-            eprintln!("measuring {names} (in one process) ...");
-        }
+    if wanted(
+        filter,
+        json,
+        "settle-verlet-n200 settle-gear6-n200 settling-shaken-n200",
+    ) {
         let (m, costs) = measure_settling(200, quick)?;
         all.extend(m);
         settle_costs = costs;
     }
     let mut protocol_phases = None;
-    let names = "protocol-settled-by-verlet-n200 protocol-settled-by-gear6-n200";
-    if filter.is_none_or(|f| names.split(' ').any(|name| name.contains(f))) {
-        if !json {
-            eprintln!("measuring {names} (in one process) ...");
-        }
+    if wanted(
+        filter,
+        json,
+        "protocol-settled-by-verlet-n200 protocol-settled-by-gear6-n200",
+    ) {
         let (m, phases) = measure_protocol(200, quick)?;
         all.extend(m);
         protocol_phases = Some(phases);
