@@ -8,7 +8,9 @@
 # pair gran/hooke) runs it in the belt frame from tools/lammps/*.in; see scene.in for the unit
 # mapping. For each N the script settles one LAMMPS packing (not timed) and then alternates,
 # K times: a timed LAMMPS shaking run, `beltsim bench` (the kernel, Gear 6) and a full
-# `beltsim run-one` (settling, 45 + 45 cycles, the default sampling and output). It prints
+# `beltsim run-one` (settling, 45 + 45 cycles, the default sampling and output). Both codes
+# shake 10 cycles before they are timed, as `beltsim bench` does (the transient's first
+# cycles are cheaper than the steady state; see WARM_CYCLES in its source). It prints
 # the medians, their ratios, and a physics check at N = 200 (V_x and the mean height above
 # the belt in both codes). Every measurement is pinned to CPU 0 when taskset exists.
 #
@@ -19,7 +21,7 @@
 #   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
 #   LAMMPS binary.
 # Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
-# Takes about 10 minutes with the default 3 pairs on one idle core (most of it the three
+# Takes about 12 minutes with the default 3 pairs on one idle core (most of it the three
 # N = 20000 beltsim runs of ~2 minutes each), plus the build.
 
 set -euo pipefail
@@ -136,7 +138,7 @@ settle_lammps() {
 # time_lammps N: atom-steps/s of the timed shaking run, from its "Loop time" line.
 time_lammps() {
     local n=$1 out
-    out=$(lammps shake.in data="$WORK/packed-$n.data" warm=2 measure=0 \
+    out=$(lammps shake.in data="$WORK/packed-$n.data" warm="$WARM_CYCLES" measure=0 \
         cycles="$(cycles_for "$n" "$LAMMPS_TARGET")") || die "LAMMPS shaking failed at N = $n"
     grep '^Loop time of' <<<"$out" | tail -1 |
         awk '$10 == "steps" && $13 == "atoms" { print $12 * $9 / $4; ok = 1 } END { exit !ok }' ||
@@ -227,12 +229,12 @@ main() {
     find_lammps
     find_beltsim
     if ((QUICK)); then
-        SETTLE_MAX_S=0.05 LAMMPS_TARGET=1e7 CHECK_CYCLES=5
+        SETTLE_MAX_S=0.05 LAMMPS_TARGET=1e7 CHECK_CYCLES=5 WARM_CYCLES=2
         BENCH_QUICK=(--quick)
         RUN_SETS=(--set protocol.settle_max_s=0.05 --set protocol.transient_cycles=5
             --set protocol.average_cycles=5)
     else
-        SETTLE_MAX_S=5 LAMMPS_TARGET=1e8 CHECK_CYCLES=45
+        SETTLE_MAX_S=5 LAMMPS_TARGET=1e8 CHECK_CYCLES=45 WARM_CYCLES=10
         BENCH_QUICK=()
         RUN_SETS=()
     fi

@@ -1,7 +1,8 @@
 //! `beltsim bench`: particle-steps per second of the kernel, one thread, on the shaken bed.
 //!
-//! Each case settles the bed, shakes it for two cycles to reach the dilute steady state, then
-//! times `advance` over whole cycles. Cases that are compared (a variant with a feature compiled
+//! Each case settles the bed as a run does (up to the protocol's 5 s), shakes it for
+//! [`WARM_CYCLES`] cycles to reach the dilute steady state, then times `advance` over whole
+//! cycles. Cases that are compared (a variant with a feature compiled
 //! in against the one without) run in alternation within one invocation, so that the ratio is
 //! measured side by side on a noisy machine. The calls of a run (`calls-*`) are measured within
 //! one simulation, the two ways of calling alternated along its trajectory
@@ -71,6 +72,12 @@ impl Measurement {
     }
 }
 
+/// Shaking cycles before a case is timed (2 with `--quick`). The first cycles of the transient
+/// are cheaper than the steady state: at N = 20000, timed in lock-step against a bed shaken for
+/// 90 cycles, cycle 2 cost 0.77 of a steady cycle and cycles 3 to 10 about 0.98, and the median
+/// of cycles 2 to 8 (what two cycles of warm-up gave) 3-5% less than the steady state's.
+pub const WARM_CYCLES: u64 = 10;
+
 fn setup(c: &Case, quick: bool) -> Result<Simulation> {
     let mut m = Model::paper();
     m.count = c.n;
@@ -80,11 +87,15 @@ fn setup(c: &Case, quick: bool) -> Result<Simulation> {
     }
     let mut p = Protocol::paper(&m);
     p.scheme = c.scheme;
-    p.settle_max_s = if quick { 0.05 } else { 0.3 };
+    if quick {
+        p.settle_max_s = 0.05;
+    }
     let mut sim = Simulation::new(m, p).context("bench scene")?;
     sim.settle(&mut |_| {}).context("settling")?;
     sim.start_shaking();
-    sim.advance(2 * sim.steps_per_cycle()).context("warm-up")?;
+    let warm = if quick { 2 } else { WARM_CYCLES };
+    sim.advance(warm * sim.steps_per_cycle())
+        .context("warm-up")?;
     if let Some((s, o)) = c.force {
         sim.force_variant(s, o);
     }
