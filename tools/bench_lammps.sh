@@ -6,23 +6,24 @@
 # no Coulomb friction, rotation frozen, f = 40 Hz, A_z = <d>, alpha = pi/4, dt = 1/(2000 f),
 # the belt as an infinitely heavy wall. LAMMPS (serial, one thread, velocity Verlet,
 # pair gran/hooke) runs it in the belt frame from tools/lammps/*.in; see scene.in for the unit
-# mapping. For each N the script settles one LAMMPS packing (not timed) and then alternates,
-# K times: a timed LAMMPS shaking run, `beltsim bench` (the kernel, Gear 6) and a full
-# `beltsim run-one` (settling, 45 + 45 cycles, the default sampling and output). Both codes
-# shake 10 cycles before they are timed, as `beltsim bench` does (the transient's first
-# cycles are cheaper than the steady state; see WARM_CYCLES in its source). It prints
-# the medians, their ratios, and a physics check at N = 200 (V_x and the mean height above
-# the belt in both codes). Every measurement is pinned to CPU 0 when taskset exists.
+# mapping. The script settles one LAMMPS packing per N (not timed), then takes K rounds, each
+# a pair at N = 200 and then one at N = 20000, a pair being a timed LAMMPS shaking run,
+# `beltsim bench` (the kernel, Gear 6) and a full `beltsim run-one` (settling, 45 + 45 cycles,
+# the default sampling and output). Both codes shake 10 cycles before they are timed, as
+# `beltsim bench` does (the transient's first cycles are cheaper than the steady state; see
+# WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
+# own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
+# (V_x and the mean height above the belt in both codes). Every measurement is pinned to CPU 0 when taskset exists.
 #
 # Usage: tools/bench_lammps.sh [--pairs K] [--quick]
-#   --pairs K  measurement pairs per N (default 3)
+#   --pairs K  rounds, each a measurement pair at each N (default 3)
 #   --quick    smoke run: one pair, short runs, short settling (about 1 minute)
 # Environment: BELTSIM=/path/to/beltsim skips `cargo build --locked --quiet` and uses that
 #   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
 #   LAMMPS binary.
 # Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
 # Takes about 12 minutes with the default 3 pairs on one idle core (most of it the three
-# N = 20000 beltsim runs of ~2 minutes each), plus the build.
+# N = 20000 run-ones of 1 to 2 minutes each), plus the build.
 
 set -euo pipefail
 
@@ -179,22 +180,51 @@ physics_check() {
         "$WORK/run-200/profiles.csv")
 }
 
-# measure N: PAIRS alternating measurements; sets RATE_LAMMPS/KERNEL/RUN[N] to the medians.
+# measure_pair N K: pair K at N discs, a LAMMPS run, the kernel and a run-one one after the
+# other; appends the rates to LIST_LAMMPS/KERNEL/RUN[N].
+measure_pair() {
+    local n=$1 k=$2 l b e
+    l=$(time_lammps "$n")
+    b=$(time_kernel "$n")
+    e=$(time_run_one "$n")
+    printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g\n' \
+        "$n" "$k" "$l" "$b" "$e" >&2
+    LIST_LAMMPS[$n]+=" $l" LIST_KERNEL[$n]+=" $b" LIST_RUN[$n]+=" $e"
+}
+
+# measure: PAIRS rounds, each a pair at N = 200 and then one at N = 20000, so that the sizes
+# too are measured side by side; sets RATE_LAMMPS/KERNEL/RUN[N] to the medians.
 measure() {
-    local n=$1 k l b e
-    local -a lammps_rates=() kernel_rates=() run_rates=()
-    settle_lammps "$n"
+    local n k
+    for n in 200 20000; do settle_lammps "$n"; done
     for ((k = 1; k <= PAIRS; k++)); do
-        l=$(time_lammps "$n")
-        b=$(time_kernel "$n")
-        e=$(time_run_one "$n")
-        printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g\n' \
-            "$n" "$k" "$l" "$b" "$e" >&2
-        lammps_rates+=("$l") kernel_rates+=("$b") run_rates+=("$e")
+        for n in 200 20000; do measure_pair "$n" "$k"; done
     done
-    RATE_LAMMPS[$n]=$(printf '%s\n' "${lammps_rates[@]}" | median)
-    RATE_KERNEL[$n]=$(printf '%s\n' "${kernel_rates[@]}" | median)
-    RATE_RUN[$n]=$(printf '%s\n' "${run_rates[@]}" | median)
+    for n in 200 20000; do
+        RATE_LAMMPS[$n]=$(tr ' ' '\n' <<<"${LIST_LAMMPS[$n]# }" | median)
+        RATE_KERNEL[$n]=$(tr ' ' '\n' <<<"${LIST_KERNEL[$n]# }" | median)
+        RATE_RUN[$n]=$(tr ' ' '\n' <<<"${LIST_RUN[$n]# }" | median)
+    done
+}
+
+# pair_ratio A B: the median over the pairs of A's rate over B's, the lists named as
+# "LIST[N]" (e.g. pair_ratio "KERNEL 200" "LAMMPS 200").
+pair_ratio() {
+    local a b k
+    read -r -a a <<<"$(list_of $1)"
+    read -r -a b <<<"$(list_of $2)"
+    for k in "${!a[@]}"; do
+        awk -v x="${a[$k]}" -v y="${b[$k]}" 'BEGIN { print x / y }'
+    done | median
+}
+
+# list_of WHAT N: the rates of LIST_WHAT[N].
+list_of() {
+    case $1 in
+    LAMMPS) echo "${LIST_LAMMPS[$2]}" ;;
+    KERNEL) echo "${LIST_KERNEL[$2]}" ;;
+    RUN) echo "${LIST_RUN[$2]}" ;;
+    esac
 }
 
 report() {
@@ -217,6 +247,12 @@ report() {
         -v l2="${RATE_LAMMPS[200]}" -v l4="${RATE_LAMMPS[20000]}" 'BEGIN {
         printf "per-particle cost N=20000 / N=200: beltsim kernel %.3f, run-one %.3f, LAMMPS %.3f\n",
             k2 / k4, e2 / e4, l2 / l4 }'
+    echo "medians of the pairs' own ratios:"
+    printf '  kernel/LAMMPS %.3f (N=200) %.3f (N=20000); run-one/kernel %.3f %.3f\n' \
+        "$(pair_ratio "KERNEL 200" "LAMMPS 200")" "$(pair_ratio "KERNEL 20000" "LAMMPS 20000")" \
+        "$(pair_ratio "RUN 200" "KERNEL 200")" "$(pair_ratio "RUN 20000" "KERNEL 20000")"
+    printf '  per-particle cost N=20000 / N=200 (round by round): beltsim kernel %.3f, LAMMPS %.3f\n' \
+        "$(pair_ratio "KERNEL 200" "KERNEL 20000")" "$(pair_ratio "LAMMPS 200" "LAMMPS 20000")"
     echo "physics check, N = 200 ($CHECK_CYCLES + $CHECK_CYCLES cycles in LAMMPS):"
     printf '  V_x (lab frame)             LAMMPS %.4f m/s, beltsim %.4f m/s\n' "$LAMMPS_VX" "$BELTSIM_VX"
     printf '  mean height above the belt  LAMMPS %.3f <d>,  beltsim %.3f <d> (from its profile)\n' \
@@ -240,11 +276,8 @@ main() {
     fi
     WORK=$(mktemp -d "${TMPDIR:-/tmp}/bench_lammps.XXXXXX")
     trap 'rm -rf "$WORK"' EXIT
-    declare -gA RATE_LAMMPS RATE_KERNEL RATE_RUN
-    for n in 200 20000; do
-        echo "N = $n:" >&2
-        measure "$n"
-    done
+    declare -gA RATE_LAMMPS RATE_KERNEL RATE_RUN LIST_LAMMPS LIST_KERNEL LIST_RUN
+    measure
     physics_check
     report
 }
