@@ -192,6 +192,12 @@ measure_pair() {
     LIST_LAMMPS[$n]+=" $l" LIST_KERNEL[$n]+=" $b" LIST_RUN[$n]+=" $e"
 }
 
+# median_of WHAT N: the median of the rates in LIST_WHAT[N].
+median_of() {
+    local -n list="LIST_$1"
+    tr ' ' '\n' <<<"${list[$2]# }" | median
+}
+
 # measure: PAIRS rounds, each a pair at N = 200 and then one at N = 20000, so that the sizes
 # too are measured side by side; sets RATE_LAMMPS/KERNEL/RUN[N] to the medians.
 measure() {
@@ -201,30 +207,22 @@ measure() {
         for n in 200 20000; do measure_pair "$n" "$k"; done
     done
     for n in 200 20000; do
-        RATE_LAMMPS[$n]=$(tr ' ' '\n' <<<"${LIST_LAMMPS[$n]# }" | median)
-        RATE_KERNEL[$n]=$(tr ' ' '\n' <<<"${LIST_KERNEL[$n]# }" | median)
-        RATE_RUN[$n]=$(tr ' ' '\n' <<<"${LIST_RUN[$n]# }" | median)
+        RATE_LAMMPS[$n]=$(median_of LAMMPS "$n")
+        RATE_KERNEL[$n]=$(median_of KERNEL "$n")
+        RATE_RUN[$n]=$(median_of RUN "$n")
     done
 }
 
-# pair_ratio A B: the median over the pairs of A's rate over B's, the lists named as
-# "LIST[N]" (e.g. pair_ratio "KERNEL 200" "LAMMPS 200").
+# pair_ratio A N B M: the median over the pairs of the rate in LIST_A[N] over the one in
+# LIST_B[M] (e.g. pair_ratio KERNEL 200 LAMMPS 200).
 pair_ratio() {
+    local -n over="LIST_$1" under="LIST_$3"
     local a b k
-    read -r -a a <<<"$(list_of $1)"
-    read -r -a b <<<"$(list_of $2)"
+    read -r -a a <<<"${over[$2]}"
+    read -r -a b <<<"${under[$4]}"
     for k in "${!a[@]}"; do
         awk -v x="${a[$k]}" -v y="${b[$k]}" 'BEGIN { print x / y }'
     done | median
-}
-
-# list_of WHAT N: the rates of LIST_WHAT[N].
-list_of() {
-    case $1 in
-    LAMMPS) echo "${LIST_LAMMPS[$2]}" ;;
-    KERNEL) echo "${LIST_KERNEL[$2]}" ;;
-    RUN) echo "${LIST_RUN[$2]}" ;;
-    esac
 }
 
 report() {
@@ -249,10 +247,10 @@ report() {
             k2 / k4, e2 / e4, l2 / l4 }'
     echo "medians of the pairs' own ratios:"
     printf '  kernel/LAMMPS %.3f (N=200) %.3f (N=20000); run-one/kernel %.3f %.3f\n' \
-        "$(pair_ratio "KERNEL 200" "LAMMPS 200")" "$(pair_ratio "KERNEL 20000" "LAMMPS 20000")" \
-        "$(pair_ratio "RUN 200" "KERNEL 200")" "$(pair_ratio "RUN 20000" "KERNEL 20000")"
+        "$(pair_ratio KERNEL 200 LAMMPS 200)" "$(pair_ratio KERNEL 20000 LAMMPS 20000)" \
+        "$(pair_ratio RUN 200 KERNEL 200)" "$(pair_ratio RUN 20000 KERNEL 20000)"
     printf '  per-particle cost N=20000 / N=200 (round by round): beltsim kernel %.3f, LAMMPS %.3f\n' \
-        "$(pair_ratio "KERNEL 200" "KERNEL 20000")" "$(pair_ratio "LAMMPS 200" "LAMMPS 20000")"
+        "$(pair_ratio KERNEL 200 KERNEL 20000)" "$(pair_ratio LAMMPS 200 LAMMPS 20000)"
     echo "physics check, N = 200 ($CHECK_CYCLES + $CHECK_CYCLES cycles in LAMMPS):"
     printf '  V_x (lab frame)             LAMMPS %.4f m/s, beltsim %.4f m/s\n' "$LAMMPS_VX" "$BELTSIM_VX"
     printf '  mean height above the belt  LAMMPS %.3f <d>,  beltsim %.3f <d> (from its profile)\n' \

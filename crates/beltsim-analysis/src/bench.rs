@@ -78,14 +78,20 @@ impl Measurement {
 /// of cycles 2 to 8 (what two cycles of warm-up gave) 3-5% less than the steady state's.
 pub const WARM_CYCLES: u64 = 10;
 
-fn setup(c: &Case, quick: bool) -> Result<Simulation> {
+/// The paper's scene and protocol with `n` discs on a belt `width_d` mean diameters wide.
+fn paper_scene(n: usize, width_d: f64) -> (Model, Protocol) {
     let mut m = Model::paper();
-    m.count = c.n;
-    m.width_m = c.width_d * m.mean_diameter_m;
+    m.count = n;
+    m.width_m = width_d * m.mean_diameter_m;
+    let p = Protocol::paper(&m);
+    (m, p)
+}
+
+fn setup(c: &Case, quick: bool) -> Result<Simulation> {
+    let (mut m, mut p) = paper_scene(c.n, c.width_d);
     if !c.shear {
         m.contact.damping_shear_per_s = 0.0;
     }
-    let mut p = Protocol::paper(&m);
     p.scheme = c.scheme;
     if quick {
         p.settle_max_s = 0.05;
@@ -212,10 +218,7 @@ fn measure_settling(n: usize, quick: bool) -> Result<(Vec<Measurement>, Vec<Sett
     let shaking = (shaken.protocol().transient_cycles + shaken.protocol().average_cycles) * cycle;
     let schemes = [SettleScheme::Verlet, SettleScheme::Run];
     let fresh = |s: SettleScheme| -> Result<Simulation> {
-        let mut m = Model::paper();
-        m.count = n;
-        m.width_m = case.width_d * m.mean_diameter_m;
-        let mut p = Protocol::paper(&m);
+        let (m, mut p) = paper_scene(n, case.width_d);
         p.settle_scheme = s;
         Simulation::new(m, p).context("bench scene")
     };
@@ -293,10 +296,7 @@ fn measure_settling(n: usize, quick: bool) -> Result<(Vec<Measurement>, Vec<Sett
 /// and, per way, the medians over rounds of its settling's and its shaking's wall time (s).
 fn measure_protocol(n: usize, quick: bool) -> Result<(Vec<Measurement>, [[f64; 2]; 2])> {
     let fresh = |s: SettleScheme, seed: u64| -> Result<Simulation> {
-        let mut m = Model::paper();
-        m.count = n;
-        m.width_m = n as f64 / 10.0 * m.mean_diameter_m;
-        let mut p = Protocol::paper(&m);
+        let (m, mut p) = paper_scene(n, n as f64 / 10.0);
         p.settle_scheme = s;
         p.seed = seed;
         if quick {
