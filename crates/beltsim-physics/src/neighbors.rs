@@ -1,8 +1,11 @@
 //! Verlet neighbour list with a skin, built from a cell list, periodic in x.
 //!
 //! The list holds every pair closer than `r_i + r_j + skin` and every disc closer than
-//! `r_i + r_o + skin` to the obstacle's nearest image. It stays valid until some disc has moved
-//! by more than half the skin since the build. The build is O(N): discs are binned into cells of
+//! `r_i + r_o + skin` to the obstacle's nearest image. It stays valid while no two discs' moves
+//! since the build differ by more than the skin (and no disc near the obstacle moved by more):
+//! the step loop tests first whether some disc has moved by half the skin, and only then the
+//! moves relative to one another ([`VerletList::holds_after_moves`]), which a move the whole
+//! bed shares does not spend. The build is O(N): discs are binned into cells of
 //! side at least `d_max + skin`, stored column by column (x periodic, z clamped into a bounded
 //! number of rows so that a runaway disc cannot blow up the grid), and each cell is paired with
 //! half of its neighbours. Column-major order keeps the discs of a thin, wide bed that sit above
@@ -155,6 +158,46 @@ impl VerletList {
         }
         self.touching.resize(pairs + WIDE_EXTRA, 0);
         Some(self)
+    }
+
+    /// Whether the list still holds every pair that can touch, judged by how far the discs at
+    /// `(x, z)` (m) moved from the build's positions relative to one another (see [`Moves`]):
+    /// the step loop asks where a disc has moved by half the skin, and rebuilds only where the
+    /// answer is no. `fixed`, where the list holds the discs near a fixed obstacle, counts the
+    /// obstacle's move, none, among them. False where a move is not finite, or the list has no
+    /// reference for each disc. `vectors` picks the loop (the explicit AVX2 loop at AVX2 and
+    /// AVX-512 where the CPU runs them): every width gives the same answer.
+    #[inline(always)]
+    pub fn holds_after_moves(
+        &self,
+        (x, z): (&[f64], &[f64]),
+        skin: f64,
+        fixed: bool,
+        vectors: Vectors,
+    ) -> bool {
+        let n = x.len();
+        if z.len() != n || self.x_ref.len() != n || self.z_ref.len() != n {
+            return false;
+        }
+        let mut m = Moves::new(fixed);
+        let refs = (&self.x_ref[..], &self.z_ref[..]);
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        let done = if vectors > Vectors::Baseline && vectors.runs() {
+            // SAFETY: the CPU runs AVX2 (`runs`: every width past the baseline has it).
+            unsafe { m.take_avx2((x, z), refs) }
+        } else {
+            0
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = {
+            let _ = vectors;
+            0
+        };
+        for i in done..n {
+            m.take(x[i] - refs.0[i], z[i] - refs.1[i]);
+        }
+        m.within(skin)
     }
 
     /// Build the list for discs at `(x, z)` (m) with radii `radius` (m) and masses `mass` (in
@@ -338,6 +381,76 @@ impl VerletList {
         }
         rows
     }
+}
+
+/// The extents of the discs' moves `(ux, uz)` since a build along x, z and the two diagonals,
+/// the test of [`VerletList::holds_after_moves`]. A pair the build left out was at least
+/// `r_i + r_j + skin` apart then, so it cannot touch while its two moves differ by at most
+/// `skin`: a move the whole bed shares (its flight, its bounce with the belt, its transport)
+/// does not spend the skin, as it does in the per-disc test of half the skin. Two moves `D`
+/// apart differ by at least `D cos(pi/8)` along one of the four directions, so where the
+/// extents along all four are at most `skin cos(pi/8)`, no two moves differ by more than
+/// `skin`. Every operation is exact but the diagonals' sums and differences, which are done
+/// the same way at every width; so is the answer.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Moves {
+    /// The least of `ux`, `uz`, `ux + uz`, `ux - uz` (m).
+    pub(crate) lo: [f64; 4],
+    /// The greatest of them (m).
+    pub(crate) hi: [f64; 4],
+    /// A sum of `(ux + uz) - (ux + uz)`: 0 while every move is finite, NaN from the first
+    /// that is not.
+    pub(crate) finite: f64,
+}
+
+impl Moves {
+    /// No move yet, or where `fixed`, the move of a fixed body: none.
+    fn new(fixed: bool) -> Self {
+        let (lo, hi) = if fixed {
+            (0.0, 0.0)
+        } else {
+            (f64::INFINITY, f64::NEG_INFINITY)
+        };
+        Self {
+            lo: [lo; 4],
+            hi: [hi; 4],
+            finite: 0.0,
+        }
+    }
+
+    /// Count the move `(ux, uz)` (m).
+    #[inline(always)]
+    fn take(&mut self, ux: f64, uz: f64) {
+        let sum = ux + uz;
+        let p = [ux, uz, sum, ux - uz];
+        for ((lo, hi), v) in self.lo.iter_mut().zip(&mut self.hi).zip(p) {
+            // As `minpd` / `maxpd` compute them, so that the explicit loop agrees.
+            *lo = if v < *lo { v } else { *lo };
+            *hi = if v > *hi { v } else { *hi };
+        }
+        self.finite += zero_if_finite(sum);
+    }
+
+    /// Whether every move is finite and no two differ by more than `skin` (m), with a margin
+    /// of 1e-12 for rounding.
+    fn within(&self, skin: f64) -> bool {
+        let bound = skin * (std::f64::consts::FRAC_PI_8.cos() * (1.0 - 1e-12));
+        let extent = |k: usize| self.hi[k] - self.lo[k];
+        let (axis, diagonal) = (bound * bound, 2.0 * bound * bound);
+        // A NaN `finite` or extent compares false.
+        self.finite == 0.0
+            && extent(0) * extent(0) <= axis
+            && extent(1) * extent(1) <= axis
+            && extent(2) * extent(2) <= diagonal
+            && extent(3) * extent(3) <= diagonal
+    }
+}
+
+/// `v - v`: 0 where `v` is finite, NaN where it is not.
+#[inline(always)]
+#[allow(clippy::eq_op)]
+pub(crate) fn zero_if_finite(v: f64) -> f64 {
+    v - v
 }
 
 /// Positions and radii in `order` (cell order, or index order for the all-pairs search),

@@ -273,3 +273,115 @@ fn forces_from_the_list_equal_brute_force() {
         "{sx} {sz}"
     );
 }
+
+/// The largest distance between two of the moves `u` (m), by brute force; with `fixed`, the
+/// move of a fixed body (none) is one of them.
+fn largest_relative_move(u: &[(f64, f64)], fixed: bool) -> f64 {
+    let mut all = u.to_vec();
+    if fixed {
+        all.push((0.0, 0.0));
+    }
+    let mut d2: f64 = 0.0;
+    for (a, p) in all.iter().enumerate() {
+        for q in &all[a + 1..] {
+            d2 = d2.max((p.0 - q.0).powi(2) + (p.1 - q.1).powi(2));
+        }
+    }
+    d2.sqrt()
+}
+
+/// A list whose build saw the discs at `refs`, asked about the discs moved by `u`, at every
+/// width the CPU runs: the widths agree, and the answer is returned.
+fn holds(refs: &[(f64, f64)], u: &[(f64, f64)], skin: f64, fixed: bool) -> bool {
+    let mut list = VerletList::default();
+    list.x_ref = refs.iter().map(|r| r.0).collect();
+    list.z_ref = refs.iter().map(|r| r.1).collect();
+    let x: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.0 + m.0).collect();
+    let z: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.1 + m.1).collect();
+    let answers: Vec<bool> = Vectors::available()
+        .into_iter()
+        .map(|v| list.holds_after_moves((&x, &z), skin, fixed, v))
+        .collect();
+    assert!(
+        answers.iter().all(|&a| a == answers[0]),
+        "the widths disagree: {answers:?}"
+    );
+    answers[0]
+}
+
+#[test]
+fn relative_moves_keep_the_list_only_while_no_two_moves_differ_by_the_skin() {
+    let skin = 0.4 * D;
+    // The test bounds the largest relative move D within a factor cos(pi/8): it keeps the list
+    // wherever D <= skin cos(pi/8) and never where D > skin.
+    let sure = skin * std::f64::consts::FRAC_PI_8.cos() * (1.0 - 1e-9);
+    let mut r = Rng::new(7);
+    let (mut kept, mut rebuilt, mut between) = (0, 0, 0);
+    for trial in 0..3000 {
+        // 37 discs: the explicit loop's vectors and the scalar rest. The moves: a shared part
+        // of up to 100 skins (the bed's flight and bounce) and a part of each disc's own.
+        let n = 37;
+        let fixed = trial % 5 == 0;
+        let refs: Vec<(f64, f64)> = (0..n)
+            .map(|_| (r.range(0.0, 20.0 * D), r.range(0.0, 10.0 * D)))
+            .collect();
+        let shared = if fixed {
+            (r.range(-0.4, 0.4) * skin, r.range(-0.4, 0.4) * skin)
+        } else {
+            (r.range(-100.0, 100.0) * skin, r.range(-100.0, 100.0) * skin)
+        };
+        let own = r.range(0.0, 0.8) * skin;
+        let u: Vec<(f64, f64)> = (0..n)
+            .map(|_| {
+                let (a, s) = (
+                    r.range(0.0, std::f64::consts::TAU),
+                    own * r.uniform().sqrt(),
+                );
+                (shared.0 + s * a.cos(), shared.1 + s * a.sin())
+            })
+            .collect();
+        let d = largest_relative_move(&u, fixed);
+        let h = holds(&refs, &u, skin, fixed);
+        assert!(
+            !h || d <= skin,
+            "trial {trial}: kept with moves {d} apart, skin {skin}"
+        );
+        assert!(
+            h || d > sure,
+            "trial {trial}: rebuilt with moves only {d} apart"
+        );
+        match (h, d > sure) {
+            (true, false) => kept += 1,
+            (false, _) => rebuilt += 1,
+            (true, true) => between += 1,
+        }
+    }
+    // Both answers occur often, and the band of the bound's slack is seen too.
+    assert!(
+        kept > 500 && rebuilt > 500 && between > 20,
+        "{kept} {rebuilt} {between}"
+    );
+}
+
+#[test]
+fn relative_moves_of_a_fixed_body_a_non_finite_move_and_no_references() {
+    let skin = 0.4 * D;
+    let refs: Vec<(f64, f64)> = (0..9).map(|i| (i as f64 * D, 2.0 * D)).collect();
+    // The whole bed 3 skins up: kept, but not near a fixed obstacle.
+    let up = vec![(0.0, 3.0 * skin); 9];
+    assert!(holds(&refs, &up, skin, false));
+    assert!(!holds(&refs, &up, skin, true));
+    // One disc's move NaN or infinite, at a vector's lane and in the scalar rest.
+    for at in [1, 8] {
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut u = up.clone();
+            u[at].0 = bad;
+            assert!(!holds(&refs, &u, skin, false), "disc {at} moved by {bad}");
+        }
+    }
+    // A list never built has no references: not kept.
+    let x = vec![0.0; 9];
+    for v in Vectors::available() {
+        assert!(!VerletList::default().holds_after_moves((&x, &x), skin, false, v));
+    }
+}

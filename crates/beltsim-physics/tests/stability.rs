@@ -228,14 +228,19 @@ fn contacts_too_soft_for_the_drive_are_refused_and_would_have_aborted() {
     );
     // Run anyway, it ends at the overlap guard (0.903 of d_min at t = 0.10 s), and the abort
     // says that the step is not to blame. That is the bed settled by the run's Gear 6; the one
-    // settled by velocity Verlet (the default) comes within a hair of the guard (0.8996) and
-    // finishes: how close an impact comes depends on the bed, the estimate bounds it.
+    // settled by velocity Verlet (the default) comes within a hair of the guard (0.8996 or
+    // 0.9010, as rounding takes the trajectory), so it may finish or trip the guard: how close
+    // an impact comes depends on the bed, the estimate bounds it.
     p.guards.check_stability = false;
-    let out = Simulation::new(m.clone(), p.clone())
+    let closest = match Simulation::new(m.clone(), p.clone())
         .expect("setup without the check")
         .run(&mut |_| {})
-        .expect("the Verlet-settled bed finishes");
-    assert!(out.max_overlap > 0.85, "{}", out.max_overlap);
+    {
+        Ok(out) => out.max_overlap,
+        Err(a) if matches!(a.kind, AbortKind::Overlap { .. }) => a.value,
+        Err(a) => panic!("the Verlet-settled bed: {a}"),
+    };
+    assert!((0.85..=1.19).contains(&closest), "{closest}");
     p.settle_scheme = SettleScheme::Run;
     let a = Simulation::new(m, p)
         .expect("setup without the check")

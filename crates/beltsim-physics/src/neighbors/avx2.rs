@@ -11,7 +11,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{Found, Search};
+use super::{Found, Moves, Search};
 use crate::simd::avx2::{min_image, LANES, PACK};
 
 impl Search<'_> {
@@ -228,5 +228,64 @@ impl PairTest {
             _mm_storeu_si128(j.add(at).cast(), packed(_mm_max_epu32(ia, ib)));
         }
         at + m.count_ones() as usize
+    }
+}
+
+impl Moves {
+    /// [`Self::take`] of the moves from `(x_ref, z_ref)` to `(x, z)` (m) of the discs `0..4 k`,
+    /// for the largest such k, four at a time; returns 4 k (the caller takes the rest). Each
+    /// lane does the scalar operations, and the lanes are folded into `self` by them.
+    ///
+    /// Panics where a slice is shorter than `x`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(super) fn take_avx2(
+        &mut self,
+        (x, z): (&[f64], &[f64]),
+        (x_ref, z_ref): (&[f64], &[f64]),
+    ) -> usize {
+        let n = x.len();
+        assert!(
+            z.len() >= n && x_ref.len() >= n && z_ref.len() >= n,
+            "a slice of the moves is shorter than its discs"
+        );
+        let whole = n - n % LANES;
+        let mut lo = self.lo.map(|v| _mm256_set1_pd(v));
+        let mut hi = self.hi.map(|v| _mm256_set1_pd(v));
+        let mut finite = _mm256_setzero_pd();
+        let mut i = 0;
+        while i < whole {
+            // SAFETY: the loads read `i..i + 4 <= n`, in bounds of every slice (checked above).
+            let (ux, uz) = unsafe {
+                let at = |v: &[f64]| _mm256_loadu_pd(v.as_ptr().add(i));
+                (
+                    _mm256_sub_pd(at(x), at(x_ref)),
+                    _mm256_sub_pd(at(z), at(z_ref)),
+                )
+            };
+            let sum = _mm256_add_pd(ux, uz);
+            let p = [ux, uz, sum, _mm256_sub_pd(ux, uz)];
+            for k in 0..4 {
+                // `minpd(a, b)` is `a < b ? a : b`, as the scalar test.
+                lo[k] = _mm256_min_pd(p[k], lo[k]);
+                hi[k] = _mm256_max_pd(p[k], hi[k]);
+            }
+            finite = _mm256_add_pd(finite, _mm256_sub_pd(sum, sum));
+            i += LANES;
+        }
+        let lanes = |v: __m256d| {
+            let mut out = [0.0; LANES];
+            // SAFETY: the store writes the four entries of a local array.
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), v) };
+            out
+        };
+        for k in 0..4 {
+            for (l, h) in lanes(lo[k]).into_iter().zip(lanes(hi[k])) {
+                self.lo[k] = if l < self.lo[k] { l } else { self.lo[k] };
+                self.hi[k] = if h > self.hi[k] { h } else { self.hi[k] };
+            }
+        }
+        self.finite += lanes(finite).into_iter().sum::<f64>();
+        whole
     }
 }

@@ -1,6 +1,7 @@
-//! The step loop: predict, rebuild the neighbour list when a disc has moved by half the skin,
-//! evaluate forces, correct, book the energy, check the overlap guard; one monomorphised loop
-//! per variant (scheme, shear terms, obstacle), each built for three vector widths.
+//! The step loop: predict, rebuild the neighbour list when a disc has moved by half the skin
+//! and the discs' moves relative to one another no longer show that it holds, evaluate forces,
+//! correct, book the energy, check the overlap guard; one monomorphised loop per variant
+//! (scheme, shear terms, obstacle), each built for three vector widths.
 //!
 //! The widths: x86-64's baseline SSE2 (2 doubles), AVX2 (4) and AVX-512 (8), chosen at run time
 //! from what the CPU has ([`Vectors`]). The loop's source is one; only the code generated for it
@@ -101,10 +102,14 @@ impl Simulation {
     }
 
     /// The step loop of one variant: predict, rebuild the list if a disc moved by half the
-    /// skin, evaluate forces, book the energy, check the overlap guard, correct. Between two
-    /// steps of one call the corrector of the first and the predictor of the second run as one
-    /// pass ([`correct_predict_both`]); a call starts with a predictor and ends with a
-    /// corrector, so that the state between calls is corrected, as observers expect.
+    /// skin and the relative moves do not show that it holds ([`holds_after_moves`]: a move
+    /// the whole bed shares does not spend the skin), evaluate forces, book the energy, check
+    /// the overlap guard, correct. Between two steps of one call the corrector of the first and
+    /// the predictor of the second run as one pass ([`correct_predict_both`]); a call starts
+    /// with a predictor and ends with a corrector, so that the state between calls is
+    /// corrected, as observers expect.
+    ///
+    /// [`holds_after_moves`]: crate::neighbors::VerletList::holds_after_moves
     #[inline(always)]
     fn advance_impl<S: SchemeKind, const SHEAR: bool, const OBSTACLE: bool>(
         &mut self,
@@ -126,8 +131,19 @@ impl Simulation {
             max_drift_sq,
             &mut dx2,
         );
+        let (skin, fixed) = (
+            self.list_geometry.skin,
+            self.list_geometry.obstacle.is_some(),
+        );
         for k in 0..steps {
-            if moved {
+            if moved
+                && !self.list.holds_after_moves(
+                    (&self.xs.r[0], &self.zs.r[0]),
+                    skin,
+                    fixed,
+                    self.vectors,
+                )
+            {
                 self.rebuild_list()?;
             }
             let t = self.forces::<SHEAR, OBSTACLE>();
@@ -174,5 +190,59 @@ impl Simulation {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashSet;
+
+    use crate::math::min_image;
+    use crate::{Model, Protocol, Simulation};
+
+    /// Along a shaken bed's trajectory (the paper's scene at 40 Hz, two cycles), after every
+    /// step every pair that touches is in the list, brute force over all pairs; and the list
+    /// was often kept while some disc had moved by more than half the skin, so that the test
+    /// of the relative moves is what kept it.
+    #[test]
+    fn a_list_kept_by_the_relative_moves_holds_every_contact() {
+        let model = Model::paper();
+        let protocol = Protocol::paper(&model);
+        let mut sim = Simulation::new(model, protocol).expect("the paper's scene");
+        sim.settle(&mut |_| {}).expect("settles");
+        sim.start_shaking();
+        let (n, width) = (sim.n(), sim.model.width_m);
+        let half_skin_sq = 0.25 * sim.list_geometry.skin * sim.list_geometry.skin;
+        let (mut kept_past_half_skin, mut contacts) = (0, 0);
+        for step in 0..2 * sim.steps_per_cycle() {
+            let builds = sim.list.builds;
+            sim.advance(1).expect("a step");
+            let (x, z) = (&sim.xs.r[0], &sim.zs.r[0]);
+            let far = (0..n).any(|i| {
+                (x[i] - sim.list.x_ref[i]).powi(2) + (z[i] - sim.list.z_ref[i]).powi(2)
+                    > half_skin_sq
+            });
+            kept_past_half_skin += usize::from(far && sim.list.builds == builds);
+            let listed: HashSet<(u32, u32)> = (sim.list.pair_i.iter().copied())
+                .zip(sim.list.pair_j.iter().copied())
+                .collect();
+            for i in 0..n {
+                for j in i + 1..n {
+                    let dx = min_image(x[j] - x[i], width, 0.5 * width);
+                    let sum = sim.radius[i] + sim.radius[j];
+                    if dx * dx + (z[j] - z[i]).powi(2) < sum * sum {
+                        contacts += 1;
+                        assert!(
+                            listed.contains(&(i as u32, j as u32)),
+                            "step {step}: discs {i} and {j} touch and are not listed"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(
+            kept_past_half_skin > 200 && contacts > 100_000,
+            "{kept_past_half_skin} steps kept past half the skin, {contacts} contacts"
+        );
     }
 }
