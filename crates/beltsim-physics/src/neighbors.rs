@@ -393,14 +393,14 @@ impl VerletList {
 /// `skin`. Every operation is exact but the diagonals' sums and differences, which are done
 /// the same way at every width; so is the answer.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Moves {
+struct Moves {
     /// The least of `ux`, `uz`, `ux + uz`, `ux - uz` (m).
-    pub(crate) lo: [f64; 4],
+    lo: [f64; 4],
     /// The greatest of them (m).
-    pub(crate) hi: [f64; 4],
+    hi: [f64; 4],
     /// A sum of `(ux + uz) - (ux + uz)`: 0 while every move is finite, NaN from the first
     /// that is not.
-    pub(crate) finite: f64,
+    finite: f64,
 }
 
 impl Moves {
@@ -449,7 +449,7 @@ impl Moves {
 /// `v - v`: 0 where `v` is finite, NaN where it is not.
 #[inline(always)]
 #[allow(clippy::eq_op)]
-pub(crate) fn zero_if_finite(v: f64) -> f64 {
+fn zero_if_finite(v: f64) -> f64 {
     v - v
 }
 
