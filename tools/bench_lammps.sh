@@ -13,7 +13,8 @@
 # `beltsim bench` does (the transient's first cycles are cheaper than the steady state; see
 # WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
 # own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
-# (V_x and the mean height above the belt in both codes). Every measurement is pinned to CPU 0 when taskset exists.
+# (V_x and the mean height above the belt in both codes). Every measurement is pinned to CPU 0
+# when taskset exists.
 #
 # Usage: tools/bench_lammps.sh [--pairs K] [--quick]
 #   --pairs K  rounds, each a measurement pair at each N (default 3)

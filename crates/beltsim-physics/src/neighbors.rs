@@ -184,7 +184,8 @@ impl VerletList {
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         let done = if vectors > Vectors::Baseline && vectors.runs() {
-            // SAFETY: the CPU runs AVX2 (`runs`: every width past the baseline has it).
+            // SAFETY: the CPU runs AVX2 (`runs`: `Vectors::detect` gives a width past the
+            // baseline only where it has AVX2).
             unsafe { m.take_avx2((x, z), refs) }
         } else {
             0
@@ -423,12 +424,19 @@ impl Moves {
     fn take(&mut self, ux: f64, uz: f64) {
         let sum = ux + uz;
         let p = [ux, uz, sum, ux - uz];
-        for ((lo, hi), v) in self.lo.iter_mut().zip(&mut self.hi).zip(p) {
-            // As `minpd` / `maxpd` compute them, so that the explicit loop agrees.
-            *lo = if v < *lo { v } else { *lo };
-            *hi = if v > *hi { v } else { *hi };
+        for (k, v) in p.into_iter().enumerate() {
+            self.widen(k, v, v);
         }
         self.finite += zero_if_finite(sum);
+    }
+
+    /// Widen the extent along direction `k` to take in `lo` and `hi` (m), as `minpd` and
+    /// `maxpd` do (`a < b ? a : b`), so that the explicit loop, which folds its lanes by this,
+    /// agrees.
+    #[inline(always)]
+    fn widen(&mut self, k: usize, lo: f64, hi: f64) {
+        self.lo[k] = if lo < self.lo[k] { lo } else { self.lo[k] };
+        self.hi[k] = if hi > self.hi[k] { hi } else { self.hi[k] };
     }
 
     /// Whether every move is finite and no two differ by more than `skin` (m), with a margin

@@ -13,16 +13,18 @@ pub enum Vectors {
 }
 
 impl Vectors {
-    /// The widest this CPU runs (AVX-512 where it has AVX-512F and POPCNT, AVX2 where it has
-    /// AVX2 and POPCNT: the explicit loops of both widths use POPCNT too).
+    /// The widest this CPU runs (AVX-512 where it has AVX-512F, AVX2 and POPCNT, AVX2 where it
+    /// has AVX2 and POPCNT: the explicit loops of both widths use POPCNT too, and the AVX-512
+    /// width takes some explicit AVX2 loops).
     pub fn detect() -> Vectors {
         #[cfg(target_arch = "x86_64")]
         {
             let popcnt = std::is_x86_feature_detected!("popcnt");
-            if std::is_x86_feature_detected!("avx512f") && popcnt {
+            let avx2 = std::is_x86_feature_detected!("avx2") && popcnt;
+            if std::is_x86_feature_detected!("avx512f") && avx2 {
                 return Vectors::Avx512;
             }
-            if std::is_x86_feature_detected!("avx2") && popcnt {
+            if avx2 {
                 return Vectors::Avx2;
             }
         }

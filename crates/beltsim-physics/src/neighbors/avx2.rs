@@ -234,7 +234,7 @@ impl PairTest {
 impl Moves {
     /// [`Self::take`] of the moves from `(x_ref, z_ref)` to `(x, z)` (m) of the discs `0..4 k`,
     /// for the largest such k, four at a time; returns 4 k (the caller takes the rest). Each
-    /// lane does the scalar operations, and the lanes are folded into `self` by them.
+    /// lane does the scalar operations, and the lanes are folded into `self` by [`Self::widen`].
     ///
     /// Panics where a slice is shorter than `x`.
     #[inline]
@@ -281,8 +281,7 @@ impl Moves {
         };
         for k in 0..4 {
             for (l, h) in lanes(lo[k]).into_iter().zip(lanes(hi[k])) {
-                self.lo[k] = if l < self.lo[k] { l } else { self.lo[k] };
-                self.hi[k] = if h > self.hi[k] { h } else { self.hi[k] };
+                self.widen(k, l, h);
             }
         }
         self.finite += lanes(finite).into_iter().sum::<f64>();
