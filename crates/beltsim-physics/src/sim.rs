@@ -648,39 +648,4 @@ impl Simulation {
             stability_margin: self.stability.margin,
         }
     }
-
-    /// Check velocities and the energy balance; returns the relative residual.
-    pub fn check(&mut self) -> Result<f64, Abort> {
-        self.check_with_kinetic().map(|(rel, _)| rel)
-    }
-
-    /// [`Simulation::check`], also returning the kinetic energy it computed
-    /// (`<m> m^2/s^2`, [`Simulation::kinetic_energy`]).
-    pub(crate) fn check_with_kinetic(&mut self) -> Result<(f64, f64), Abort> {
-        let ke = self.kinetic_energy();
-        // Every term of the sum is >= 0 or NaN, so a non-finite velocity makes it non-finite:
-        // only then are the discs searched for the first one.
-        if !ke.is_finite() {
-            for i in 0..self.n() {
-                let (vx, vz) = (self.xs.r[1][i], self.zs.r[1][i]);
-                if !(vx.is_finite() && vz.is_finite()) {
-                    return Err(self.abort(
-                        AbortKind::NonFinite {
-                            quantity: "velocity",
-                        },
-                        Some(i),
-                        if vx.is_finite() { vz } else { vx } / self.dt,
-                    ));
-                }
-            }
-        }
-        let e = ke + self.gravitational_energy() + self.last_tally.elastic;
-        let floor = 1e-3 * self.n() as f64 * self.model.gravity_m_s2 * self.model.mean_diameter_m;
-        let rel = self.ledger.relative_residual(ke, e, floor);
-        let tol = self.protocol.guards.energy_tolerance;
-        if !(rel.abs() <= tol) {
-            return Err(self.abort(AbortKind::EnergyBalance { tolerance: tol }, None, rel));
-        }
-        Ok((rel, ke))
-    }
 }

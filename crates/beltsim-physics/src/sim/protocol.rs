@@ -1,12 +1,12 @@
-//! The pieces of the run protocol on a [`Simulation`]: settling with the belt at rest, a sample
-//! of the averaging window, a snapshot, a trajectory frame, and what a run reports while it goes
-//! and at its end. The sequence (settle, shake through the transient, average in blocks of
+//! The pieces of the run protocol on a [`Simulation`]: settling with the belt at rest, the
+//! energy check, a sample of the averaging window, a snapshot, a trajectory frame, and what a
+//! run reports while it goes and at its end. The sequence (settle, shake through the transient, average in blocks of
 //! whole cycles) is the resumable [`Run`] of `sim/run.rs`.
 
 use serde::{Deserialize, Serialize};
 
 use super::{Simulation, Variant};
-use crate::error::{Abort, Phase};
+use crate::error::{Abort, AbortKind, Phase};
 use crate::ledger::EnergyLedger;
 use crate::observe::{Block, Series, Snapshot, Trajectory};
 
@@ -169,6 +169,71 @@ impl Simulation {
         }
     }
 
+    /// Check velocities and the energy balance; returns the relative residual.
+    pub fn check(&mut self) -> Result<f64, Abort> {
+        let sums = self.disc_sums();
+        self.check_energy(&sums)
+    }
+
+    /// The sums over the discs that a sample and the energy check take, in one pass: four
+    /// independent running sums, each added in disc order from the start value of its own
+    /// function ([`Simulation::kinetic_energy`]'s `0.0`, the iterator sum's `-0.0` of
+    /// [`Simulation::gravitational_energy`]), so each has those functions' bits; one pass
+    /// instead of four lets the core overlap the four chains of dependent additions.
+    pub(crate) fn disc_sums(&self) -> DiscSums {
+        let n = self.n();
+        let (x1, z0, z1) = (&self.xs.r[1][..n], &self.zs.r[0][..n], &self.zs.r[1][..n]);
+        let mass = &self.mass[..n];
+        let (inv_dt, inv_dt2) = (1.0 / self.dt, 1.0 / (self.dt * self.dt));
+        let g = self.model.gravity_m_s2;
+        let mut s = DiscSums {
+            kinetic: 0.0,
+            gravitational: -0.0,
+            vx_m_s: 0.0,
+            momentum_x: 0.0,
+        };
+        for i in 0..n {
+            let (vx, vz) = (x1[i], z1[i]);
+            s.kinetic += 0.5 * mass[i] * (vx * vx + vz * vz) * inv_dt2;
+            s.gravitational += mass[i] * g * z0[i];
+            let vx = vx * inv_dt;
+            s.vx_m_s += vx;
+            s.momentum_x += mass[i] * vx;
+        }
+        s
+    }
+
+    /// [`Simulation::check`] of the sums `sums` of the discs as they are now: velocities
+    /// (searched one by one only where the kinetic energy is not finite) and the energy
+    /// balance; returns the relative residual.
+    pub(crate) fn check_energy(&mut self, sums: &DiscSums) -> Result<f64, Abort> {
+        let ke = sums.kinetic;
+        // Every term of the sum is >= 0 or NaN, so a non-finite velocity makes it non-finite:
+        // only then are the discs searched for the first one.
+        if !ke.is_finite() {
+            for i in 0..self.n() {
+                let (vx, vz) = (self.xs.r[1][i], self.zs.r[1][i]);
+                if !(vx.is_finite() && vz.is_finite()) {
+                    return Err(self.abort(
+                        AbortKind::NonFinite {
+                            quantity: "velocity",
+                        },
+                        Some(i),
+                        if vx.is_finite() { vz } else { vx } / self.dt,
+                    ));
+                }
+            }
+        }
+        let e = ke + sums.gravitational + self.last_tally.elastic;
+        let floor = 1e-3 * self.n() as f64 * self.model.gravity_m_s2 * self.model.mean_diameter_m;
+        let rel = self.ledger.relative_residual(ke, e, floor);
+        let tol = self.protocol.guards.energy_tolerance;
+        if !(rel.abs() <= tol) {
+            return Err(self.abort(AbortKind::EnergyBalance { tolerance: tol }, None, rel));
+        }
+        Ok(rel)
+    }
+
     /// Take a sample into `block` (in the averaging window) and `series`, after checking the
     /// guards.
     pub(super) fn sample(
@@ -176,39 +241,42 @@ impl Simulation {
         block: Option<&mut Block>,
         series: &mut Series,
     ) -> Result<(), Abort> {
-        let (rel, ke) = self.check_with_kinetic()?;
+        let sums = self.disc_sums();
+        let rel = self.check_energy(&sums)?;
+        let ke = sums.kinetic;
         let inv_dt = 1.0 / self.dt;
         let (_, belt_z) = self.belt_position();
         let n = self.n();
-        let mut vx_sum = 0.0;
-        let mut px = 0.0;
-        for i in 0..n {
-            let vx = self.xs.r[1][i] * inv_dt;
-            vx_sum += vx;
-            px += self.mass[i] * vx;
-        }
-        let vx_mean = vx_sum / n.max(1) as f64;
+        let vx_mean = sums.vx_m_s / n.max(1) as f64;
         series.time_s.push(self.time_s());
         series.vx_m_s.push(vx_mean);
         series.kinetic.push(ke);
-        series.momentum_x.push(px);
+        series.momentum_x.push(sums.momentum_x);
         series.energy_residual.push(rel);
         if let Some(b) = block {
             let inv_bin_width = 1.0 / self.protocol.recording.bin_width_m;
-            let bins = b.count.len();
-            for i in 0..n {
+            // The bins as slices of one length, and the discs below and above the profile
+            // counted in locals: the loop's stores into the bins then reload neither the bins'
+            // buffers nor the counts.
+            let count = &mut b.count[..];
+            let bins = count.len();
+            let vx_bins = &mut b.vx_bin_sum_m_s[..bins];
+            let (mut below, mut above) = (0, 0);
+            for (&z, &vx) in self.zs.r[0][..n].iter().zip(&self.xs.r[1][..n]) {
                 // Height above the belt in bins.
-                let height = (self.zs.r[0][i] - belt_z) * inv_bin_width;
+                let height = (z - belt_z) * inv_bin_width;
+                let k = height as usize;
                 if height < 0.0 {
-                    b.below += 1;
-                } else if (height as usize) < bins {
-                    let k = height as usize;
-                    b.count[k] += 1.0;
-                    b.vx_bin_sum_m_s[k] += self.xs.r[1][i] * inv_dt;
+                    below += 1;
+                } else if k < bins {
+                    count[k] += 1.0;
+                    vx_bins[k] += vx * inv_dt;
                 } else {
-                    b.above += 1;
+                    above += 1;
                 }
             }
+            b.below += below;
+            b.above += above;
             b.samples += 1;
             b.vx_sum_m_s += vx_mean;
             b.kinetic_sum += ke;
@@ -259,5 +327,51 @@ impl Simulation {
         t.belt_z_m.push(self.belt_position().1);
         t.x_m.push(x);
         t.z_m.push(z);
+    }
+}
+
+/// Sums over the discs ([`Simulation::disc_sums`]).
+pub(crate) struct DiscSums {
+    /// Kinetic energy (`<m> m^2/s^2`), [`Simulation::kinetic_energy`].
+    pub(crate) kinetic: f64,
+    /// Gravitational energy from z = 0 (`<m> m^2/s^2`).
+    pub(crate) gravitational: f64,
+    /// Sum of the discs' x velocities (m/s).
+    pub(crate) vx_m_s: f64,
+    /// x momentum (`<m> m/s`).
+    pub(crate) momentum_x: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Model, Protocol};
+
+    /// The one pass's sums have the bits of the functions and the loop they stand for, on a
+    /// shaken polydisperse bed (every disc moving, masses of one bed's spread).
+    #[test]
+    fn disc_sums_have_the_bits_of_the_separate_sums() {
+        let m = Model::paper();
+        let p = Protocol::paper(&m);
+        let mut sim = Simulation::new(m, p).expect("scene");
+        sim.settle(&mut |_| {}).expect("settle");
+        sim.start_shaking();
+        sim.advance(2 * sim.steps_per_cycle() + 7).expect("shake");
+        let s = sim.disc_sums();
+        let inv_dt = 1.0 / sim.dt;
+        let (mut vx_sum, mut px) = (0.0, 0.0);
+        for i in 0..sim.n() {
+            let vx = sim.xs.r[1][i] * inv_dt;
+            vx_sum += vx;
+            px += sim.mass[i] * vx;
+        }
+        assert!(sim.kinetic_energy() > 0.0 && px != 0.0);
+        assert_eq!(s.kinetic.to_bits(), sim.kinetic_energy().to_bits());
+        assert_eq!(
+            s.gravitational.to_bits(),
+            sim.gravitational_energy().to_bits()
+        );
+        assert_eq!(s.vx_m_s.to_bits(), vx_sum.to_bits());
+        assert_eq!(s.momentum_x.to_bits(), px.to_bits());
     }
 }
