@@ -258,11 +258,8 @@ impl VerletList {
         };
 
         // The discs' positions and radii in `order`, so that the pair search reads them
-        // contiguously.
+        // contiguously. The loop writes every entry, so the arrays are not zeroed first.
         let mut sorted = std::mem::take(&mut self.sorted);
-        sorted.x.clear();
-        sorted.z.clear();
-        sorted.r.clear();
         sorted.x.resize(n, 0.0);
         sorted.z.resize(n, 0.0);
         sorted.r.resize(n, 0.0);
@@ -355,7 +352,7 @@ impl VerletList {
         let inv_cell_height = 1.0 / cell_height;
         let cells = columns * rows;
 
-        self.cell_of.clear();
+        // Every disc's cell is written below; the counts start from zero.
         self.cell_of.resize(n, 0);
         self.cell_start.clear();
         self.cell_start.resize(cells + 1, 0);
@@ -633,14 +630,14 @@ impl Found {
 
     /// Trim the pairs to those kept and give each its `r_i + r_j` and reduced mass, as the
     /// force loop computed them per step (sums and products commute exactly). The divisions
-    /// run in a loop of their own over chunks of pairs, which the compiler vectorises.
+    /// run in a loop of their own over chunks of pairs, which the compiler vectorises. The
+    /// loop writes every entry, so the arrays keep the last build's entries up to their new
+    /// length and zero only what they grow by.
     fn finish(&mut self, radius: &[f64], mass: &[f64]) {
         const CHUNK: usize = 64;
         self.i.truncate(self.len);
         self.j.truncate(self.len);
-        self.sum.clear();
         self.sum.resize(self.len, 0.0);
-        self.meff.clear();
         self.meff.resize(self.len, 0.0);
         let mut den = [0.0; CHUNK];
         for (((i, j), sum), meff) in self
