@@ -372,29 +372,14 @@ impl Simulation {
 
     /// Kinetic energy (`<m> m^2/s^2`).
     pub fn kinetic_energy(&self) -> f64 {
-        let inv_dt2 = 1.0 / (self.dt * self.dt);
-        let mut e = 0.0;
-        for i in 0..self.n() {
-            let (vx, vz) = (self.xs.r[1][i], self.zs.r[1][i]);
-            e += 0.5 * self.mass[i] * (vx * vx + vz * vz) * inv_dt2;
-        }
-        e
+        self.disc_sums().kinetic
     }
 
     /// Total energy: kinetic + gravitational (from z = 0) + elastic of the last force
     /// evaluation (`<m> m^2/s^2`).
     pub fn total_energy(&self) -> f64 {
-        self.kinetic_energy() + self.gravitational_energy() + self.last_tally.elastic
-    }
-
-    /// Gravitational energy from z = 0 (`<m> m^2/s^2`).
-    fn gravitational_energy(&self) -> f64 {
-        let g = self.model.gravity_m_s2;
-        self.mass
-            .iter()
-            .zip(&self.zs.r[0])
-            .map(|(m, z)| m * g * z)
-            .sum()
+        let sums = self.disc_sums();
+        sums.kinetic + sums.gravitational + self.last_tally.elastic
     }
 
     /// Mean squared velocity per disc (m^2/s^2).
@@ -648,4 +633,15 @@ impl Simulation {
             stability_margin: self.stability.margin,
         }
     }
+}
+
+/// The paper's scene settled, with the belt just started: the bed the unit tests shake.
+#[cfg(test)]
+pub(crate) fn settled_paper_bed() -> Simulation {
+    let model = Model::paper();
+    let protocol = Protocol::paper(&model);
+    let mut sim = Simulation::new(model, protocol).expect("the paper's scene");
+    sim.settle(&mut |_| {}).expect("settles");
+    sim.start_shaking();
+    sim
 }

@@ -1,7 +1,7 @@
 //! The pieces of the run protocol on a [`Simulation`]: settling with the belt at rest, the
 //! energy check, a sample of the averaging window, a snapshot, a trajectory frame, and what a
-//! run reports while it goes and at its end. The sequence (settle, shake through the transient, average in blocks of
-//! whole cycles) is the resumable [`Run`] of `sim/run.rs`.
+//! run reports while it goes and at its end. The sequence (settle, shake through the transient,
+//! average in blocks of whole cycles) is the resumable [`Run`] of `sim/run.rs`.
 
 use serde::{Deserialize, Serialize};
 
@@ -175,11 +175,11 @@ impl Simulation {
         self.check_energy(&sums)
     }
 
-    /// The sums over the discs that a sample and the energy check take, in one pass: four
-    /// independent running sums, each added in disc order from the start value of its own
-    /// function ([`Simulation::kinetic_energy`]'s `0.0`, the iterator sum's `-0.0` of
-    /// [`Simulation::gravitational_energy`]), so each has those functions' bits; one pass
-    /// instead of four lets the core overlap the four chains of dependent additions.
+    /// The sums over the discs that a sample, the energy check and [`Simulation::kinetic_energy`]
+    /// take, in one pass: four independent running sums, each added in disc order (the kinetic
+    /// energy, V_x and the momentum from `0.0`, the gravitational energy from `-0.0`, as the
+    /// separate sums this pass replaced did, so the same bits); one pass instead of four lets
+    /// the core overlap the four chains of dependent additions.
     pub(crate) fn disc_sums(&self) -> DiscSums {
         let n = self.n();
         let (x1, z0, z1) = (&self.xs.r[1][..n], &self.zs.r[0][..n], &self.zs.r[1][..n]);
@@ -344,33 +344,30 @@ pub(crate) struct DiscSums {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::{Model, Protocol};
-
-    /// The one pass's sums have the bits of the functions and the loop they stand for, on a
-    /// shaken polydisperse bed (every disc moving, masses of one bed's spread).
+    /// The one pass's sums have the bits of the separate sums it replaced (each a loop in disc
+    /// order, written out here), on a shaken polydisperse bed (every disc moving, masses of one
+    /// bed's spread).
     #[test]
     fn disc_sums_have_the_bits_of_the_separate_sums() {
-        let m = Model::paper();
-        let p = Protocol::paper(&m);
-        let mut sim = Simulation::new(m, p).expect("scene");
-        sim.settle(&mut |_| {}).expect("settle");
-        sim.start_shaking();
+        let mut sim = crate::sim::settled_paper_bed();
         sim.advance(2 * sim.steps_per_cycle() + 7).expect("shake");
         let s = sim.disc_sums();
-        let inv_dt = 1.0 / sim.dt;
-        let (mut vx_sum, mut px) = (0.0, 0.0);
+        let (inv_dt, inv_dt2) = (1.0 / sim.dt, 1.0 / (sim.dt * sim.dt));
+        let (mut kinetic, mut vx_sum, mut px) = (0.0, 0.0, 0.0);
         for i in 0..sim.n() {
-            let vx = sim.xs.r[1][i] * inv_dt;
+            let (vx, vz) = (sim.xs.r[1][i], sim.zs.r[1][i]);
+            kinetic += 0.5 * sim.mass[i] * (vx * vx + vz * vz) * inv_dt2;
+            let vx = vx * inv_dt;
             vx_sum += vx;
             px += sim.mass[i] * vx;
         }
-        assert!(sim.kinetic_energy() > 0.0 && px != 0.0);
-        assert_eq!(s.kinetic.to_bits(), sim.kinetic_energy().to_bits());
-        assert_eq!(
-            s.gravitational.to_bits(),
-            sim.gravitational_energy().to_bits()
-        );
+        let g = sim.model.gravity_m_s2;
+        let gravitational: f64 = (sim.mass.iter().zip(&sim.zs.r[0]))
+            .map(|(m, z)| m * g * z)
+            .sum();
+        assert!(kinetic > 0.0 && px != 0.0);
+        assert_eq!(s.kinetic.to_bits(), kinetic.to_bits());
+        assert_eq!(s.gravitational.to_bits(), gravitational.to_bits());
         assert_eq!(s.vx_m_s.to_bits(), vx_sum.to_bits());
         assert_eq!(s.momentum_x.to_bits(), px.to_bits());
     }

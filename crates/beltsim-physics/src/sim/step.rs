@@ -198,7 +198,6 @@ mod tests {
     use std::collections::HashSet;
 
     use crate::math::min_image;
-    use crate::{Model, Protocol, Simulation};
 
     /// Along a shaken bed's trajectory (the paper's scene at 40 Hz, two cycles), after every
     /// step every pair that touches is in the list, brute force over all pairs; and the list
@@ -206,11 +205,7 @@ mod tests {
     /// of the relative moves is what kept it.
     #[test]
     fn a_list_kept_by_the_relative_moves_holds_every_contact() {
-        let model = Model::paper();
-        let protocol = Protocol::paper(&model);
-        let mut sim = Simulation::new(model, protocol).expect("the paper's scene");
-        sim.settle(&mut |_| {}).expect("settles");
-        sim.start_shaking();
+        let mut sim = crate::sim::settled_paper_bed();
         let (n, width) = (sim.n(), sim.model.width_m);
         let half_skin_sq = 0.25 * sim.list_geometry.skin * sim.list_geometry.skin;
         let (mut kept_past_half_skin, mut contacts) = (0, 0);
