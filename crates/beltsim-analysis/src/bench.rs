@@ -548,7 +548,7 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     };
     let ratio = |a: &str, b: &str| rate(a).zip(rate(b)).map(|(x, y)| x / y);
     if let Some(r) = ratio("paper-n200-gear6", "paper-n20000-gear6") {
-        println!("per-particle cost N=20000 / N=200: {r:.3} (target <= 1.5)");
+        println!("per-particle cost N=20000 / N=200: {r:.3} (target <= 1.2)");
     }
     if let Some(r) = ratio("plain-no-obstacle-stripped", "plain-no-obstacle-full-loop") {
         println!("plain scene, stripped / full obstacle loop speed: {r:.3}");
