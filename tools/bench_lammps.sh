@@ -13,15 +13,16 @@
 # `beltsim bench` does (the transient's first cycles are cheaper than the steady state; see
 # WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
 # own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
-# (V_x and the mean height above the belt in both codes). Every measurement is pinned to CPU 0
-# when taskset exists.
+# (V_x and the mean height above the belt in both codes), and exits non-zero where they differ
+# by more than PHYSICS_TOL (default 0.15, relative). Every measurement is pinned to CPU 0 when
+# taskset exists.
 #
 # Usage: tools/bench_lammps.sh [--pairs K] [--quick]
 #   --pairs K  rounds, each a measurement pair at each N (default 3)
 #   --quick    smoke run: one pair, short runs, short settling (about 1 minute)
 # Environment: BELTSIM=/path/to/beltsim skips `cargo build --locked --quiet` and uses that
 #   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
-#   LAMMPS binary.
+#   LAMMPS binary; PHYSICS_TOL=0.15 the physics check's tolerance.
 # Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
 # Takes about 12 minutes with the default 3 pairs on one idle core (most of it the three
 # N = 20000 run-ones of 1 to 2 minutes each), plus the build.
@@ -35,6 +36,7 @@ SPC=2000 # steps per belt cycle, dt = 1/(2000 f)
 
 PAIRS=3
 QUICK=0
+PHYSICS_TOL=${PHYSICS_TOL:-0.15} # largest relative difference of V_x and height, see physics_agree
 
 die() {
     echo "bench_lammps: $*" >&2
@@ -63,6 +65,7 @@ parse_args() {
         esac
     done
     if ((QUICK)); then PAIRS=1; fi
+    [[ $PHYSICS_TOL =~ ^[0-9]*\.?[0-9]+$ ]] || die "PHYSICS_TOL=$PHYSICS_TOL is not a number"
 }
 
 # Run a command on one core, one thread.
@@ -258,6 +261,20 @@ report() {
         "$LAMMPS_HEIGHT" "$BELTSIM_HEIGHT"
 }
 
+# physics_agree: fail unless beltsim's V_x and mean height are within PHYSICS_TOL (relative) of
+# LAMMPS's: the two codes must run the same physics for their speeds to be compared. In a --quick
+# run (5 + 5 cycles from an unsettled bed) beltsim's V_x varies by about 4% between seeds and its
+# height by 4%; over 45 + 45 cycles the two codes differ by 1.5% and 4.4%.
+physics_agree() {
+    awk -v vl="$LAMMPS_VX" -v vb="$BELTSIM_VX" -v hl="$LAMMPS_HEIGHT" -v hb="$BELTSIM_HEIGHT" \
+        -v tol="$PHYSICS_TOL" 'BEGIN {
+        rv = vb / vl; rh = hb / hl
+        ok = vl > 0 && hl > 0 && rv >= 1 - tol && rv <= 1 + tol && rh >= 1 - tol && rh <= 1 + tol
+        printf "  beltsim / LAMMPS: V_x %.3f, mean height %.3f (tolerance %g): %s\n", rv, rh, tol,
+            ok ? "agree" : "DISAGREE"
+        exit !ok }' || die "the two codes disagree on the physics (see the check above)"
+}
+
 main() {
     parse_args "$@"
     command -v python3 >/dev/null || die "python3 is needed to read beltsim's JSON"
@@ -279,6 +296,7 @@ main() {
     measure
     physics_check
     report
+    physics_agree
 }
 
 main "$@"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The test command: formatting, lints (warnings denied), the kernel's dependency rule, every
-# test of the workspace, the Rerun recordings, and a study on a real Slurm (tools/slurm_test.sh,
-# which needs root). Run from anywhere; exits non-zero on the first failure.
+# test of the workspace, the Rerun recordings, a smoke run of the benchmark against LAMMPS
+# (tools/bench_lammps.sh --quick) and a study on a real Slurm (tools/slurm_test.sh, which needs
+# root). Run from anywhere; exits non-zero on the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -90,6 +91,9 @@ for _ in $(seq 50); do kill -0 "$server" 2>/dev/null || break; sleep 0.1; done
 pkill -KILL -f -- "--save $out/streamed.rrd" || true
 .venv/bin/python tools/check_rrd.py "$out/live" --trajectories
 .venv/bin/python tools/check_rrd.py "$out/live" --rrd "$out/streamed.rrd" --trajectories
+
+echo "== the benchmark against LAMMPS, a smoke run: both codes on the paper's scene, their V_x and mean height within 15% (installs Debian's lammps when missing; needs root then)"
+tools/bench_lammps.sh --quick
 
 echo "== a study on a real Slurm, against a local run (installs slurm-wlm and munge; needs root)"
 tools/slurm_test.sh
