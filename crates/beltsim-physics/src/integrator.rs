@@ -175,22 +175,22 @@ struct Correction<'a> {
 }
 
 /// The predictor's neighbour-list check: whether a predicted centre moved farther than
-/// `sqrt(max_drift_sq)` (m) from its reference `(x_ref, z_ref)` (m).
+/// its own `sqrt(drift_sq[i])` (m) from its reference `(x_ref, z_ref)` (m).
 #[derive(Clone, Copy)]
 struct Drift<'a> {
     x_ref: &'a [f64],
     z_ref: &'a [f64],
-    max_drift_sq: f64,
+    drift_sq: &'a [f64],
 }
 
 impl<'a> Drift<'a> {
     /// The check against references for all `n` discs, or `None` where the references do not
     /// cover them (before the first list build): every disc then counts as moved.
-    fn fitting(x_ref: &'a [f64], z_ref: &'a [f64], max_drift_sq: f64, n: usize) -> Option<Self> {
-        (x_ref.len() == n && z_ref.len() == n).then_some(Self {
+    fn fitting(x_ref: &'a [f64], z_ref: &'a [f64], drift_sq: &'a [f64], n: usize) -> Option<Self> {
+        (x_ref.len() == n && z_ref.len() == n && drift_sq.len() == n).then_some(Self {
             x_ref,
             z_ref,
-            max_drift_sq,
+            drift_sq,
         })
     }
 }
@@ -247,7 +247,7 @@ fn pass_axis<S: SchemeKind>(
 /// is a loop for the width and the scheme (AVX2, Gear 6: `integrator/avx2.rs`) and the CPU runs
 /// it: its whole vectors of discs, the same operations as [`pass_axis`]'s, the moves kept in
 /// or tested with `dx2` as [`block_axis`] does. Returns the number of discs done (0 where there
-/// is no such loop) and, where `TEST`, whether one of them moved past `max_drift_sq` (or is not
+/// is no such loop) and, where `TEST`, whether one of them moved past its `bound` (or is not
 /// finite).
 #[inline(always)]
 fn explicit_axis<S: SchemeKind, const TEST: bool>(
@@ -256,15 +256,15 @@ fn explicit_axis<S: SchemeKind, const TEST: bool>(
     correct: (&[f64], &[f64], Option<f64>),
     reference: &[f64],
     dx2: &mut [f64],
-    max_drift_sq: f64,
+    bound: &[f64],
 ) -> (usize, bool) {
     #[cfg(target_arch = "x86_64")]
     if S::VALUES == 6 && vectors == Vectors::Avx2 && vectors.runs() {
         // SAFETY: the CPU runs AVX2 (`Vectors::runs`).
         #[allow(unsafe_code)]
-        return unsafe { avx2::correct_predict::<TEST>(r, correct, reference, dx2, max_drift_sq) };
+        return unsafe { avx2::correct_predict::<TEST>(r, correct, reference, dx2, bound) };
     }
-    let _ = (vectors, r, correct, reference, dx2, max_drift_sq);
+    let _ = (vectors, r, correct, reference, dx2, bound);
     (0, false)
 }
 
@@ -289,7 +289,6 @@ fn pass<S: SchemeKind>(
     vectors: Vectors,
 ) -> bool {
     let n = xs.r[0].len();
-    let max_drift_sq = predict.map_or(0.0, |d| d.max_drift_sq);
     let mut moved = false;
     let mut start = 0;
     while start < n {
@@ -308,7 +307,7 @@ fn pass<S: SchemeKind>(
             }),
             predict.map(|d| &d.x_ref[block.clone()]),
             buffer,
-            max_drift_sq,
+            &[],
         );
         moved |= block_axis::<S, true>(
             vectors,
@@ -322,7 +321,7 @@ fn pass<S: SchemeKind>(
             }),
             predict.map(|d| &d.z_ref[block.clone()]),
             buffer,
-            max_drift_sq,
+            predict.map_or(&[], |d| &d.drift_sq[block.clone()]),
         );
         start = end;
     }
@@ -333,7 +332,7 @@ fn pass<S: SchemeKind>(
 /// block's whole vectors by [`explicit_axis`] (if the width and the scheme have a loop), the
 /// rest by [`pass_axis`]. Each disc's predicted move `d` from its reference goes to the block's
 /// buffer of `dx^2`: along x (`TEST` false) `d^2` is kept there, along z (`TEST` true) it is
-/// added to it and the sum tested against `max_drift_sq` (m^2). Returns whether a disc moved
+/// added to it and the sum tested against the disc's `bound` (m^2). Returns whether a disc moved
 /// past it (or is not finite).
 #[inline(always)]
 fn block_axis<S: SchemeKind, const TEST: bool>(
@@ -342,15 +341,14 @@ fn block_axis<S: SchemeKind, const TEST: bool>(
     correct: Option<(&[f64], &[f64], Option<f64>)>,
     reference: Option<&[f64]>,
     dx2: &mut [f64],
-    max_drift_sq: f64,
+    bound: &[f64],
 ) -> bool {
     // The rows named, not mapped: `array::map` was called, not inlined, in the step loop.
     let [r0, r1, r2, r3, r4, r5] = r;
     let (mut done, mut moved) = (0, false);
     if let (Some(c), Some(reference)) = (correct, reference) {
         let rows = [&mut *r0, &mut *r1, &mut *r2, &mut *r3, &mut *r4, &mut *r5];
-        (done, moved) =
-            explicit_axis::<S, TEST>(vectors, rows, c, reference, &mut *dx2, max_drift_sq);
+        (done, moved) = explicit_axis::<S, TEST>(vectors, rows, c, reference, &mut *dx2, bound);
     }
     pass_axis::<S>(
         [
@@ -367,7 +365,7 @@ fn block_axis<S: SchemeKind, const TEST: bool>(
             if TEST {
                 // `!(a <= b)` is also true for NaN: a non-finite disc forces a build, which
                 // checks.
-                moved |= !(dx2[done + i] + d * d <= max_drift_sq);
+                moved |= !(dx2[done + i] + d * d <= bound[done + i]);
             } else {
                 dx2[done + i] = d * d;
             }
@@ -377,8 +375,8 @@ fn block_axis<S: SchemeKind, const TEST: bool>(
 }
 
 /// Predictor over both axes in one pass, fused with the neighbour-list check: returns whether
-/// some disc's predicted centre moved farther than `sqrt(max_drift_sq)` (`max_drift_sq` in m^2)
-/// from its reference `(x_ref, z_ref)` (m), or is not finite, so that the positions are read
+/// some disc's predicted centre moved farther than its own `sqrt(drift_sq[i])` (`drift_sq` in
+/// m^2) from its reference `(x_ref, z_ref)` (m), or is not finite, so that the positions are read
 /// once per step.
 #[inline(always)]
 pub fn predict_both<S: SchemeKind>(
@@ -386,10 +384,10 @@ pub fn predict_both<S: SchemeKind>(
     zs: &mut Axis,
     x_ref: &[f64],
     z_ref: &[f64],
-    max_drift_sq: f64,
+    drift_sq: &[f64],
     dx2: &mut DriftScratch,
 ) -> bool {
-    let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
+    let Some(drift) = Drift::fitting(x_ref, z_ref, drift_sq, xs.r[0].len()) else {
         predict_axis::<S>(xs);
         predict_axis::<S>(zs);
         return true;
@@ -430,7 +428,7 @@ pub fn correct_both<S: SchemeKind>(
 /// arrays are read and written once per step instead of twice, which is what a system larger
 /// than the cache pays for): per disc exactly [`correct_both`] then [`predict_both`], so the
 /// same bits. Returns whether some disc's predicted centre moved farther than
-/// `sqrt(max_drift_sq)` from its reference, as [`predict_both`] does. `vectors` is the width
+/// its own `sqrt(drift_sq[i])` from its reference, as [`predict_both`] does. `vectors` is the width
 /// the caller runs at: at AVX2 with Gear 6 the pass is the explicit one of `integrator/avx2.rs`
 /// (the same bits again).
 #[allow(clippy::too_many_arguments)]
@@ -444,13 +442,13 @@ pub fn correct_predict_both<S: SchemeKind>(
     bias_z: f64,
     x_ref: &[f64],
     z_ref: &[f64],
-    max_drift_sq: f64,
+    drift_sq: &[f64],
     dx2: &mut DriftScratch,
     vectors: Vectors,
 ) -> bool {
-    let Some(drift) = Drift::fitting(x_ref, z_ref, max_drift_sq, xs.r[0].len()) else {
+    let Some(drift) = Drift::fitting(x_ref, z_ref, drift_sq, xs.r[0].len()) else {
         correct_both::<S>(xs, zs, fx, fz, half_dt2_over_mass, bias_z);
-        return predict_both::<S>(xs, zs, x_ref, z_ref, max_drift_sq, dx2);
+        return predict_both::<S>(xs, zs, x_ref, z_ref, drift_sq, dx2);
     };
     let correction = Correction {
         fx,

@@ -333,8 +333,18 @@ pub struct Protocol {
     pub samples_per_cycle: u64,
     /// Horizontal velocity (m/s) given to every disc when the shaking starts (0: at rest).
     pub initial_vx_m_s: Real,
-    /// Verlet-list skin (m); default 0.4 `<d>`.
+    /// Largest skin of a pair in the Verlet list (m); default 0.8 `<d>`. Every disc gets a skin
+    /// of its own at each build ([`Protocol::skin_lifetime_steps`]), and a pair is listed
+    /// within the sum of its discs' radii and skins: the pair skin lies between
+    /// [`Protocol::skin_min_m`] and this, which also sizes the list's cells (`d_max + skin`).
     pub skin_m: Real,
+    /// Smallest skin of a pair (m), that of two discs moving with the bed's mean velocity;
+    /// default 0.2 `<d>`. Equal to `skin_m`, every pair has the skin `skin_m`.
+    pub skin_min_m: Real,
+    /// The list's lifetime aimed at (steps; default 48): at a build a disc moving at `dv`
+    /// relative to the bed's mean velocity gets the skin `skin_min_m / 2 + dv lifetime dt`,
+    /// at most `skin_m / 2`, so that the fast discs do not spend the list early.
+    pub skin_lifetime_steps: Real,
     /// Placement lattice may reach this height above the belt (m).
     pub fill_height_max_m: Real,
     /// What to record.
@@ -379,8 +389,8 @@ impl Protocol {
     /// The paper's protocol (MODEL.md defaults): Gear 6-value, dt = 1/(2000 f) (settling by
     /// velocity Verlet at the largest multiple of it within half its stability bound), settle below
     /// 1e-4 g`<d>` (m^2/s^2) within 5 s, 45 transient and 45 averaged cycles (9e4 steps each),
-    /// blocks of one cycle, 100 samples per cycle, skin 0.4 `<d>`, bins of `<d>` up to 30 `<d>`,
-    /// no trajectory, one snapshot.
+    /// blocks of one cycle, 100 samples per cycle, pair skins 0.2 to 0.8 `<d>` with a lifetime
+    /// of 48 steps, bins of `<d>` up to 30 `<d>`, no trajectory, one snapshot.
     pub fn paper(model: &Model) -> Self {
         let d = model.mean_diameter_m;
         Self {
@@ -399,7 +409,9 @@ impl Protocol {
             block_cycles: 1,
             samples_per_cycle: 100,
             initial_vx_m_s: 0.0,
-            skin_m: 0.4 * d,
+            skin_m: 0.8 * d,
+            skin_min_m: 0.2 * d,
+            skin_lifetime_steps: 48.0,
             fill_height_max_m: 1000.0 * d,
             recording: Recording {
                 bin_width_m: d,

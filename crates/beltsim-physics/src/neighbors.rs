@@ -1,26 +1,30 @@
-//! Verlet neighbour list with a skin, built from a cell list, periodic in x.
+//! Verlet neighbour list with a skin of each disc's own, built from a cell list, periodic in x.
 //!
-//! The list holds every pair closer than `r_i + r_j + skin` and every disc closer than
-//! `r_i + r_o + skin` to the obstacle's nearest image. It stays valid while no two discs' moves
-//! since the build differ by more than the skin (and no disc near the obstacle moved by more):
-//! the step loop tests first whether some disc has moved by half the skin, and only then the
-//! moves relative to one another ([`VerletList::holds_after_moves`]), which a move the whole
-//! bed shares does not spend. The build is O(N): discs are binned into cells of
-//! side at least `d_max + skin`, stored column by column (x periodic, z clamped into a bounded
-//! number of rows so that a runaway disc cannot blow up the grid), and each cell is paired with
-//! half of its neighbours. Column-major order keeps the discs of a thin, wide bed that sit above
-//! one another close in memory once the simulation re-sorts them into cell order.
+//! At a build every disc gets a skin `s_i` (m; [`VerletList::build_with_skins`]: the simulation
+//! gives the discs that move fast relative to the bed the wider ones), and the list holds every
+//! pair closer than `r_i + r_j + s_i + s_j` and every disc closer than `r_i + s_i + r_o + s_o`
+//! to the obstacle's nearest image. It stays valid while no pair's moves since the build differ
+//! by more than the sum of its skins (the obstacle's move is none): the step loop tests first
+//! whether some disc has moved by its skin, and only then the moves relative to one another
+//! ([`VerletList::holds_after_moves`]), which a move the whole bed shares does not spend. The
+//! build is O(N): discs are binned into cells of side at least `d_max + skin` (`skin` the
+//! largest pair skin), stored column by column (x periodic, z clamped into a bounded number of
+//! rows so that a runaway disc cannot blow up the grid), and each cell is paired with half of
+//! its neighbours. Column-major order keeps the discs of a thin, wide bed that sit above one
+//! another close in memory once the simulation re-sorts them into cell order.
 
 use serde::{Deserialize, Serialize};
 
 use crate::forces::WIDE_EXTRA;
 use crate::math::min_image;
 use crate::vectors::Vectors;
+use moves::Moves;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+mod moves;
 
 /// The pair search's code, a const parameter of [`Search::cells`]: the scalar loop, or the
 /// explicit AVX2 or AVX-512F loop.
@@ -57,6 +61,17 @@ pub struct VerletList {
     pub x_ref: Vec<f64>,
     /// z of every disc at the last build (m).
     pub z_ref: Vec<f64>,
+    /// Every disc's own skin at the last build (m): the pair (i, j) is listed within
+    /// `r_i + r_j + s_i + s_j`, and the list holds while each disc's move, less a move common
+    /// to all, stays within its skin ([`VerletList::holds_after_moves`]).
+    #[serde(default)]
+    pub skin_of: Vec<f64>,
+    /// The obstacle's skin (m): a disc is listed near it within `r_i + s_i + r_o + s_o`.
+    #[serde(default)]
+    pub obstacle_skin: f64,
+    /// `s_i^2` of every disc (m^2), the bound of the step loop's per-disc test of the moves.
+    #[serde(skip)]
+    pub drift_sq: Vec<f64>,
     /// Cell of every disc at the last build (column-major index).
     #[serde(skip)]
     cell_of: Vec<u32>,
@@ -83,7 +98,7 @@ pub struct VerletList {
 pub struct ListGeometry {
     /// Periodic width (m).
     pub width: f64,
-    /// Skin (m).
+    /// Largest pair skin (m): twice the largest skin of a disc; sizes the cells.
     pub skin: f64,
     /// Largest disc diameter (m).
     pub d_max: f64,
@@ -103,6 +118,9 @@ impl VerletList {
             order: Vec::with_capacity(n),
             x_ref: Vec::with_capacity(n),
             z_ref: Vec::with_capacity(n),
+            skin_of: Vec::with_capacity(n),
+            obstacle_skin: 0.0,
+            drift_sq: Vec::with_capacity(n),
             cell_of: Vec::with_capacity(n),
             cell_start: Vec::with_capacity(4 * n + 64),
             cell_fill: Vec::with_capacity(4 * n + 64),
@@ -130,7 +148,9 @@ impl VerletList {
             && in_range(&self.near_obstacle)
             && in_range(&self.order)
             && self.x_ref.len() == n
-            && self.z_ref.len() == n;
+            && self.z_ref.len() == n
+            && self.skin_of.len() == n
+            && self.skin_of.iter().all(|s| s.is_finite() && *s >= 0.0);
         if !fits {
             return None;
         }
@@ -153,40 +173,45 @@ impl VerletList {
             (&mut self.sorted.x, &room.sorted.x),
             (&mut self.sorted.z, &room.sorted.z),
             (&mut self.sorted.r, &room.sorted.r),
+            (&mut self.skin_of, &room.skin_of),
+            (&mut self.drift_sq, &room.drift_sq),
         ] {
             v.reserve(r.capacity().saturating_sub(v.len()));
         }
+        self.drift_sq.clear();
+        self.drift_sq.extend(self.skin_of.iter().map(|s| s * s));
         self.touching.resize(pairs + WIDE_EXTRA, 0);
         Some(self)
     }
 
     /// Whether the list still holds every pair that can touch, judged by how far the discs at
-    /// `(x, z)` (m) moved from the build's positions relative to one another (see [`Moves`]):
-    /// the step loop asks where a disc has moved by half the skin, and rebuilds only where the
-    /// answer is no. `fixed`, where the list holds the discs near a fixed obstacle, counts the
-    /// obstacle's move, none, among them. False where a move is not finite, or the list has no
-    /// reference for each disc. `vectors` picks the loop (the explicit AVX2 loop at AVX2 and
-    /// AVX-512 where the CPU runs them): every width gives the same answer.
+    /// `(x, z)` (m) moved from the build's positions relative to one another, each against its
+    /// own skin (`neighbors/moves.rs`): the step loop asks where a disc has moved by its skin,
+    /// and rebuilds only where the answer is no. `fixed`, where the list holds the discs near
+    /// a fixed obstacle, counts the obstacle's move, none, with its skin, among them. False
+    /// where a move is not finite, or the list has no reference or skin for each disc.
+    /// `vectors` picks the loop (the explicit AVX2 loop at AVX2 and AVX-512 where the CPU runs
+    /// them): every width gives the same answer.
     #[inline(always)]
     pub fn holds_after_moves(
         &self,
         (x, z): (&[f64], &[f64]),
-        skin: f64,
         fixed: bool,
         vectors: Vectors,
     ) -> bool {
         let n = x.len();
-        if z.len() != n || self.x_ref.len() != n || self.z_ref.len() != n {
+        let skins = &self.skin_of[..];
+        if z.len() != n || self.x_ref.len() != n || self.z_ref.len() != n || skins.len() != n {
             return false;
         }
-        let mut m = Moves::new(fixed);
+        let mut m = Moves::new(fixed.then_some(self.obstacle_skin));
         let refs = (&self.x_ref[..], &self.z_ref[..]);
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         let done = if vectors > Vectors::Baseline && vectors.runs() {
             // SAFETY: the CPU runs AVX2 (`runs`: `Vectors::detect` gives a width past the
             // baseline only where it has AVX2).
-            unsafe { m.take_avx2((x, z), refs) }
+            unsafe { m.take_avx2((x, z), refs, skins) }
         } else {
             0
         };
@@ -196,9 +221,9 @@ impl VerletList {
             0
         };
         for i in done..n {
-            m.take(x[i] - refs.0[i], z[i] - refs.1[i]);
+            m.take(x[i] - refs.0[i], z[i] - refs.1[i], skins[i]);
         }
-        m.within(skin)
+        m.within()
     }
 
     /// Build the list for discs at `(x, z)` (m) with radii `radius` (m) and masses `mass` (in
@@ -219,12 +244,38 @@ impl VerletList {
         g: &ListGeometry,
         vectors: Vectors,
     ) {
+        self.build_with_skins(x, z, radius, mass, None, g, vectors);
+    }
+
+    /// [`Self::build_with`], each disc with its own skin `skins[i]` (m, at most half of
+    /// `g.skin`), or where that is `None` half of `g.skin` for every disc (the pair skin
+    /// `g.skin`). The obstacle's skin is half of `g.skin`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn build_with_skins(
+        &mut self,
+        x: &[f64],
+        z: &[f64],
+        radius: &[f64],
+        mass: &[f64],
+        skins: Option<&[f64]>,
+        g: &ListGeometry,
+        vectors: Vectors,
+    ) {
         let n = x.len();
         self.builds += 1;
         self.x_ref.clear();
         self.x_ref.extend_from_slice(x);
         self.z_ref.clear();
         self.z_ref.extend_from_slice(z);
+        let half_skin = 0.5 * g.skin;
+        self.skin_of.clear();
+        match skins {
+            Some(s) => self.skin_of.extend(s[..n].iter().map(|v| v.min(half_skin))),
+            None => self.skin_of.resize(n, half_skin),
+        }
+        self.drift_sq.clear();
+        self.drift_sq.extend(self.skin_of.iter().map(|s| s * s));
+        self.obstacle_skin = half_skin;
         let last_pairs = self.pair_i.len();
         self.pair_i.clear();
         self.pair_j.clear();
@@ -233,15 +284,14 @@ impl VerletList {
         self.near_obstacle.clear();
         self.order.clear();
         let half_width = 0.5 * g.width;
-        let skin = g.skin;
-        let min_cell_side = g.d_max + skin;
+        let min_cell_side = g.d_max + g.skin;
         let columns = (g.width / min_cell_side).floor() as usize;
 
         if let Some((xo, zo, ro)) = g.obstacle {
             for i in 0..n {
                 let dx = min_image(xo - x[i], g.width, half_width);
                 let dz = zo - z[i];
-                let c = radius[i] + ro + skin;
+                let c = (radius[i] + self.skin_of[i]) + (ro + half_skin);
                 if dx * dx + dz * dz < c * c {
                     self.near_obstacle.push(i as u32);
                 }
@@ -263,6 +313,8 @@ impl VerletList {
         sorted.x.resize(n, 0.0);
         sorted.z.resize(n, 0.0);
         sorted.r.resize(n, 0.0);
+        // The search's radius of a disc is its radius and its skin: a pair is listed within
+        // `(r_a + s_a) + (r_b + s_b)`.
         for (((&i, sx), sz), sr) in self
             .order
             .iter()
@@ -271,7 +323,7 @@ impl VerletList {
             .zip(&mut sorted.r)
         {
             let i = i as usize;
-            (*sx, *sz, *sr) = (x[i], z[i], radius[i]);
+            (*sx, *sz, *sr) = (x[i], z[i], radius[i] + self.skin_of[i]);
         }
         let mut found = Found {
             i: std::mem::take(&mut self.pair_i),
@@ -292,7 +344,7 @@ impl VerletList {
             r: &sorted.r,
             width: g.width,
             half_width,
-            skin,
+            skin: 0.0,
         };
         let vectors = if vectors.runs() {
             vectors
@@ -379,83 +431,6 @@ impl VerletList {
         }
         rows
     }
-}
-
-/// The extents of the discs' moves `(ux, uz)` since a build along x, z and the two diagonals,
-/// the test of [`VerletList::holds_after_moves`]. A pair the build left out was at least
-/// `r_i + r_j + skin` apart then, so it cannot touch while its two moves differ by at most
-/// `skin`: a move the whole bed shares (its flight, its bounce with the belt, its transport)
-/// does not spend the skin, as it does in the per-disc test of half the skin. Two moves `D`
-/// apart differ by at least `D cos(pi/8)` along one of the four directions, so where the
-/// extents along all four are at most `skin cos(pi/8)`, no two moves differ by more than
-/// `skin`. Every operation is exact but the diagonals' sums and differences, which are done
-/// the same way at every width; so is the answer.
-#[derive(Clone, Copy, Debug)]
-struct Moves {
-    /// The least of `ux`, `uz`, `ux + uz`, `ux - uz` (m).
-    lo: [f64; 4],
-    /// The greatest of them (m).
-    hi: [f64; 4],
-    /// A sum of `(ux + uz) - (ux + uz)`: 0 while every move is finite, NaN from the first
-    /// that is not.
-    finite: f64,
-}
-
-impl Moves {
-    /// No move yet, or where `fixed`, the move of a fixed body: none.
-    fn new(fixed: bool) -> Self {
-        let (lo, hi) = if fixed {
-            (0.0, 0.0)
-        } else {
-            (f64::INFINITY, f64::NEG_INFINITY)
-        };
-        Self {
-            lo: [lo; 4],
-            hi: [hi; 4],
-            finite: 0.0,
-        }
-    }
-
-    /// Count the move `(ux, uz)` (m).
-    #[inline(always)]
-    fn take(&mut self, ux: f64, uz: f64) {
-        let sum = ux + uz;
-        let p = [ux, uz, sum, ux - uz];
-        for (k, v) in p.into_iter().enumerate() {
-            self.widen(k, v, v);
-        }
-        self.finite += zero_if_finite(sum);
-    }
-
-    /// Widen the extent along direction `k` to take in `lo` and `hi` (m), as `minpd` and
-    /// `maxpd` do (`a < b ? a : b`), so that the explicit loop, which folds its lanes by this,
-    /// agrees.
-    #[inline(always)]
-    fn widen(&mut self, k: usize, lo: f64, hi: f64) {
-        self.lo[k] = if lo < self.lo[k] { lo } else { self.lo[k] };
-        self.hi[k] = if hi > self.hi[k] { hi } else { self.hi[k] };
-    }
-
-    /// Whether every move is finite and no two differ by more than `skin` (m), with a margin
-    /// of 1e-12 for rounding.
-    fn within(&self, skin: f64) -> bool {
-        let bound = skin * (std::f64::consts::FRAC_PI_8.cos() * (1.0 - 1e-12));
-        let extent = |k: usize| self.hi[k] - self.lo[k];
-        let (axis, diagonal) = (bound * bound, 2.0 * bound * bound);
-        // A NaN `finite` or extent compares false.
-        self.finite == 0.0
-            && extent(0) * extent(0) <= axis
-            && extent(1) * extent(1) <= axis
-            && extent(2) * extent(2) <= diagonal
-            && extent(3) * extent(3) <= diagonal
-    }
-}
-
-/// `v - v`: 0 where `v` is finite, NaN where it is not.
-#[inline(always)]
-#[allow(clippy::eq_op)]
-fn zero_if_finite(v: f64) -> f64 {
-    v - v
 }
 
 /// Positions and radii in `order` (cell order, or index order for the all-pairs search),

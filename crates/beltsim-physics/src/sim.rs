@@ -549,26 +549,41 @@ impl Simulation {
                 self.image[i] += k as i64;
             }
         }
-        self.list.build_with(
+        self.build_list();
+        if n >= SORT_MIN_DISCS && self.list.builds % SORT_EVERY_BUILDS == 1 {
+            self.permute_to_list_order();
+            self.build_list();
+        }
+        Ok(())
+    }
+
+    /// Build the list on the discs as they are, each with its skin from its speed relative to
+    /// the bed's mean velocity.
+    fn build_list(&mut self) {
+        let n = self.n();
+        let hi = 0.5 * self.list_geometry.skin;
+        let lo = (0.5 * self.protocol.skin_min_m).min(hi);
+        let lifetime = self.protocol.skin_lifetime_steps;
+        let (vx, vz) = (&self.xs.r[1][..n], &self.zs.r[1][..n]);
+        let inv_n = 1.0 / n.max(1) as f64;
+        let mean_x = vx.iter().sum::<f64>() * inv_n;
+        let mean_z = vz.iter().sum::<f64>() * inv_n;
+        let mut skins = std::mem::take(&mut self.scratch_f64);
+        skins.clear();
+        skins.extend(vx.iter().zip(vz).map(|(&x, &z)| {
+            let (dx, dz) = (x - mean_x, z - mean_z);
+            (lo + lifetime * (dx * dx + dz * dz).sqrt()).max(lo).min(hi)
+        }));
+        self.list.build_with_skins(
             &self.xs.r[0],
             &self.zs.r[0],
             &self.radius,
             &self.mass,
+            Some(&skins),
             &self.list_geometry,
             self.vectors,
         );
-        if n >= SORT_MIN_DISCS && self.list.builds % SORT_EVERY_BUILDS == 1 {
-            self.permute_to_list_order();
-            self.list.build_with(
-                &self.xs.r[0],
-                &self.zs.r[0],
-                &self.radius,
-                &self.mass,
-                &self.list_geometry,
-                self.vectors,
-            );
-        }
-        Ok(())
+        self.scratch_f64 = skins;
     }
 
     /// Put the per-disc constants (the diameters and what follows from them) in storage order

@@ -274,33 +274,37 @@ fn forces_from_the_list_equal_brute_force() {
     );
 }
 
-/// The largest distance between two of the moves `u` (m), by brute force; with `fixed`, the
-/// move of a fixed body (none) is one of them.
-fn largest_relative_move(u: &[(f64, f64)], fixed: bool) -> f64 {
-    let mut all = u.to_vec();
-    if fixed {
-        all.push((0.0, 0.0));
+/// The largest ratio, over every pair of discs, of the distance between their moves `u` (m)
+/// to the sum of their skins `skins` (m), by brute force; with `fixed` the skin of a fixed
+/// body, whose move (none) is one of them.
+fn largest_relative_move(u: &[(f64, f64)], skins: &[f64], fixed: Option<f64>) -> f64 {
+    let mut all: Vec<((f64, f64), f64)> = u.iter().copied().zip(skins.iter().copied()).collect();
+    if let Some(s) = fixed {
+        all.push(((0.0, 0.0), s));
     }
-    let mut d2: f64 = 0.0;
-    for (a, p) in all.iter().enumerate() {
-        for q in &all[a + 1..] {
-            d2 = d2.max((p.0 - q.0).powi(2) + (p.1 - q.1).powi(2));
+    let mut q: f64 = 0.0;
+    for (a, (p, sp)) in all.iter().enumerate() {
+        for (r, sr) in &all[a + 1..] {
+            q = q.max(((p.0 - r.0).powi(2) + (p.1 - r.1).powi(2)).sqrt() / (sp + sr));
         }
     }
-    d2.sqrt()
+    q
 }
 
-/// A list whose build saw the discs at `refs`, asked about the discs moved by `u`, at every
-/// width the CPU runs: the widths agree, and the answer is returned.
-fn holds(refs: &[(f64, f64)], u: &[(f64, f64)], skin: f64, fixed: bool) -> bool {
+/// A list whose build saw the discs at `refs` with the skins `skins` (and a fixed obstacle of
+/// skin `fixed`, if any), asked about the discs moved by `u`, at every width the CPU runs: the
+/// widths agree, and the answer is returned.
+fn holds(refs: &[(f64, f64)], u: &[(f64, f64)], skins: &[f64], fixed: Option<f64>) -> bool {
     let mut list = VerletList::default();
     list.x_ref = refs.iter().map(|r| r.0).collect();
     list.z_ref = refs.iter().map(|r| r.1).collect();
+    list.skin_of = skins.to_vec();
+    list.obstacle_skin = fixed.unwrap_or(0.0);
     let x: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.0 + m.0).collect();
     let z: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.1 + m.1).collect();
     let answers: Vec<bool> = Vectors::available()
         .into_iter()
-        .map(|v| list.holds_after_moves((&x, &z), skin, fixed, v))
+        .map(|v| list.holds_after_moves((&x, &z), fixed.is_some(), v))
         .collect();
     assert!(
         answers.iter().all(|&a| a == answers[0]),
@@ -310,47 +314,56 @@ fn holds(refs: &[(f64, f64)], u: &[(f64, f64)], skin: f64, fixed: bool) -> bool 
 }
 
 #[test]
-fn relative_moves_keep_the_list_only_while_no_two_moves_differ_by_the_skin() {
+fn relative_moves_keep_the_list_only_while_no_two_moves_differ_by_their_skins() {
     let skin = 0.4 * D;
-    // The test bounds the largest relative move D within a factor cos(pi/8): it keeps the list
-    // wherever D <= skin cos(pi/8) and never where D > skin.
-    let sure = skin * std::f64::consts::FRAC_PI_8.cos() * (1.0 - 1e-9);
+    // The test bounds each pair's relative move within a factor cos(pi/8) of the sum of its
+    // skins: it keeps the list wherever every |u_i - u_j| <= (s_i + s_j) cos(pi/8) and never
+    // where one |u_i - u_j| > s_i + s_j.
+    let sure = std::f64::consts::FRAC_PI_8.cos() * (1.0 - 1e-9);
     let mut r = Rng::new(7);
     let (mut kept, mut rebuilt, mut between) = (0, 0, 0);
-    for trial in 0..3000 {
+    for trial in 0..4000 {
         // 37 discs: the explicit loop's vectors and the scalar rest. The moves: a shared part
-        // of up to 100 skins (the bed's flight and bounce) and a part of each disc's own.
+        // of up to 100 skins (the bed's flight and bounce) and a part of each disc's own; the
+        // skins: one for all (every fourth trial) or each disc's own, from 0.05 to 0.4 <d>,
+        // the fast discs' the larger.
         let n = 37;
-        let fixed = trial % 5 == 0;
+        let fixed = (trial % 5 == 0).then_some(0.5 * skin);
         let refs: Vec<(f64, f64)> = (0..n)
             .map(|_| (r.range(0.0, 20.0 * D), r.range(0.0, 10.0 * D)))
             .collect();
-        let shared = if fixed {
+        let shared = if fixed.is_some() {
             (r.range(-0.4, 0.4) * skin, r.range(-0.4, 0.4) * skin)
         } else {
             (r.range(-100.0, 100.0) * skin, r.range(-100.0, 100.0) * skin)
         };
         let own = r.range(0.0, 0.8) * skin;
-        let u: Vec<(f64, f64)> = (0..n)
+        let one = trial % 4 == 0;
+        let (u, skins): (Vec<(f64, f64)>, Vec<f64>) = (0..n)
             .map(|_| {
-                let (a, s) = (
-                    r.range(0.0, std::f64::consts::TAU),
-                    own * r.uniform().sqrt(),
-                );
-                (shared.0 + s * a.cos(), shared.1 + s * a.sin())
+                let (a, f) = (r.range(0.0, std::f64::consts::TAU), r.uniform().sqrt());
+                let s = if one {
+                    0.5 * skin
+                } else {
+                    (0.125 + 0.375 * f) * skin
+                };
+                (
+                    (shared.0 + own * f * a.cos(), shared.1 + own * f * a.sin()),
+                    s,
+                )
             })
-            .collect();
-        let d = largest_relative_move(&u, fixed);
-        let h = holds(&refs, &u, skin, fixed);
+            .unzip();
+        let q = largest_relative_move(&u, &skins, fixed);
+        let h = holds(&refs, &u, &skins, fixed);
         assert!(
-            !h || d <= skin,
-            "trial {trial}: kept with moves {d} apart, skin {skin}"
+            !h || q <= 1.0,
+            "trial {trial}: kept with a pair's moves {q} times its skins apart"
         );
         assert!(
-            h || d > sure,
-            "trial {trial}: rebuilt with moves only {d} apart"
+            h || q > sure,
+            "trial {trial}: rebuilt with every pair's moves within {q} of its skins"
         );
-        match (h, d > sure) {
+        match (h, q > sure) {
             (true, false) => kept += 1,
             (false, _) => rebuilt += 1,
             (true, true) => between += 1,
@@ -366,22 +379,30 @@ fn relative_moves_keep_the_list_only_while_no_two_moves_differ_by_the_skin() {
 #[test]
 fn relative_moves_of_a_fixed_body_a_non_finite_move_and_no_references() {
     let skin = 0.4 * D;
+    let skins = vec![0.5 * skin; 9];
     let refs: Vec<(f64, f64)> = (0..9).map(|i| (i as f64 * D, 2.0 * D)).collect();
     // The whole bed 3 skins up: kept, but not near a fixed obstacle.
     let up = vec![(0.0, 3.0 * skin); 9];
-    assert!(holds(&refs, &up, skin, false));
-    assert!(!holds(&refs, &up, skin, true));
+    assert!(holds(&refs, &up, &skins, None));
+    assert!(!holds(&refs, &up, &skins, Some(0.5 * skin)));
+    // Near an obstacle of skin 0.2 skins, discs of skin 0.29 skins may move by the sum, 0.49
+    // skins, and are kept while they moved by at most cos(pi/8) of it (0.4527): 0.45 skins up
+    // is kept, 0.5 is not.
+    let small = vec![0.29 * skin; 9];
+    let near = |k: f64| vec![(0.0, k * skin); 9];
+    assert!(holds(&refs, &near(0.45), &small, Some(0.2 * skin)));
+    assert!(!holds(&refs, &near(0.5), &small, Some(0.2 * skin)));
     // One disc's move NaN or infinite, at a vector's lane and in the scalar rest.
     for at in [1, 8] {
         for bad in [f64::NAN, f64::INFINITY] {
             let mut u = up.clone();
             u[at].0 = bad;
-            assert!(!holds(&refs, &u, skin, false), "disc {at} moved by {bad}");
+            assert!(!holds(&refs, &u, &skins, None), "disc {at} moved by {bad}");
         }
     }
     // A list never built has no references: not kept.
     let x = vec![0.0; 9];
     for v in Vectors::available() {
-        assert!(!VerletList::default().holds_after_moves((&x, &x), skin, false, v));
+        assert!(!VerletList::default().holds_after_moves((&x, &x), false, v));
     }
 }

@@ -102,6 +102,8 @@ impl Scene {
             samples_per_cycle: protocol_spec.samples_per_cycle,
             initial_vx_m_s: protocol_spec.initial_vx_m_s,
             skin_m: protocol_spec.skin_d * d,
+            skin_min_m: protocol_spec.skin_min_d * d,
+            skin_lifetime_steps: protocol_spec.skin_lifetime_steps,
             fill_height_max_m: protocol_spec.fill_height_max_d * d,
             recording: phys::Recording {
                 bin_width_m: out.bin_width_d * d,

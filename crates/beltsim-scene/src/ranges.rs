@@ -173,6 +173,17 @@ pub const RANGES: &[Range] = &[
     range!("protocol.skin_d", 0.0, true, 100.0, "<d>", |s| Some(
         s.protocol.skin_d
     )),
+    range!("protocol.skin_min_d", 0.0, true, 100.0, "<d>", |s| Some(
+        s.protocol.skin_min_d
+    )),
+    range!(
+        "protocol.skin_lifetime_steps",
+        0.0,
+        false,
+        1e6,
+        "steps",
+        |s| Some(s.protocol.skin_lifetime_steps)
+    ),
     range!("protocol.fill_height_max_d", 0.0, true, 1e7, "<d>", |s| {
         Some(s.protocol.fill_height_max_d)
     }),

@@ -350,8 +350,15 @@ pub struct ProtocolSpec {
     pub samples_per_cycle: u64,
     /// Horizontal velocity given to every disc when the shaking starts, m/s (default 0).
     pub initial_vx_m_s: f64,
-    /// Verlet-list skin in `<d>` (default 0.4).
+    /// Largest pair skin of the Verlet list in `<d>` (default 0.8); it also sizes the list's
+    /// cells.
     pub skin_d: f64,
+    /// Smallest pair skin in `<d>` (default 0.2), that of two discs moving with the bed's mean
+    /// velocity; equal to `skin_d`, every pair has the skin `skin_d`.
+    pub skin_min_d: f64,
+    /// The list's lifetime aimed at, in steps (default 48): each disc's skin at a build grows
+    /// from `skin_min_d / 2` by its speed relative to the bed times this, up to `skin_d / 2`.
+    pub skin_lifetime_steps: f64,
     /// Height the random placement may fill, in `<d>` (default 1000).
     pub fill_height_max_d: f64,
 }
@@ -367,7 +374,9 @@ impl Default for ProtocolSpec {
             block_cycles: 1,
             samples_per_cycle: 100,
             initial_vx_m_s: 0.0,
-            skin_d: 0.4,
+            skin_d: 0.8,
+            skin_min_d: 0.2,
+            skin_lifetime_steps: 48.0,
             fill_height_max_d: 1000.0,
         }
     }

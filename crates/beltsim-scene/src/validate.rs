@@ -146,6 +146,16 @@ impl Scene {
             return Err(err("protocol.initial_vx_m_s", "must be finite".into()));
         }
         positive("protocol.skin_d", protocol_spec.skin_d)?;
+        positive("protocol.skin_min_d", protocol_spec.skin_min_d)?;
+        if protocol_spec.skin_min_d > protocol_spec.skin_d {
+            return Err(err(
+                "protocol.skin_min_d",
+                format!(
+                    "must not exceed protocol.skin_d = {}; got {}",
+                    protocol_spec.skin_d, protocol_spec.skin_min_d
+                ),
+            ));
+        }
         positive(
             "protocol.fill_height_max_d",
             protocol_spec.fill_height_max_d,

@@ -61,9 +61,9 @@ impl Coefficients {
 /// (the caller evaluates the rest with the scalar code): per disc, the corrector with the new
 /// `r_2` target `f h (+ bias)` (`f` the force per `<m>`, `h = dt^2 / (2 m)` in s^2, the bias
 /// in m), the predictor, and the squared move `d^2` from `reference` (m^2): kept in `dx2` at
-/// the disc's place (`TEST` false, along x), or added to it and tested against `max_drift_sq`
-/// (`TEST` true, along z). Returns the number of discs done and, where `TEST`, whether one of
-/// them moved past the bound (or is not finite).
+/// the disc's place (`TEST` false, along x), or added to it and tested against the disc's
+/// `bound` (m^2; `TEST` true, along z). Returns the number of discs done and, where `TEST`,
+/// whether one of them moved past its bound (or is not finite).
 ///
 /// Panics where a slice is shorter than `r[0]`.
 #[inline]
@@ -73,10 +73,11 @@ pub(super) fn correct_predict<const TEST: bool>(
     (f, h, bias): (&[f64], &[f64], Option<f64>),
     reference: &[f64],
     dx2: &mut [f64],
-    max_drift_sq: f64,
+    bound: &[f64],
 ) -> (usize, bool) {
     let n = r[0].len();
-    let shortest = [f.len(), h.len(), reference.len(), dx2.len()]
+    let tested = if TEST { bound.len() } else { n };
+    let shortest = [f.len(), h.len(), reference.len(), dx2.len(), tested]
         .into_iter()
         .chain(r.iter().map(|a| a.len()))
         .min();
@@ -85,7 +86,6 @@ pub(super) fn correct_predict<const TEST: bool>(
         "a slice of the pass is shorter than its discs"
     );
     let p: [*mut f64; 6] = std::array::from_fn(|k| r[k].as_mut_ptr());
-    let bound = _mm256_set1_pd(max_drift_sq);
     // The bias chosen here once rather than per vector.
     // SAFETY: the slices' lengths checked above; the CPU runs AVX2 (this function is compiled
     // for it).
@@ -98,7 +98,7 @@ pub(super) fn correct_predict<const TEST: bool>(
 }
 
 /// [`correct_predict`] with the kind of move (`TEST`) and whether the target has a bias, over
-/// `n` discs; `drift` is the buffer of `dx^2` and the bound (m^2), broadcast.
+/// `n` discs; `drift` is the buffer of `dx^2` and the discs' bounds (m^2).
 ///
 /// # Safety
 /// The CPU runs AVX2; every slice and the arrays behind `p` hold at least `n` values.
@@ -108,13 +108,12 @@ unsafe fn run<const TEST: bool, const BIAS: bool>(
     p: [*mut f64; 6],
     (f, h, bias): (&[f64], &[f64], f64),
     reference: &[f64],
-    (dx2, bound): (&mut [f64], __m256d),
+    (dx2, bound): (&mut [f64], &[f64]),
     n: usize,
 ) -> (usize, bool) {
     let pass = Pass {
         c: Coefficients::new(),
         bias: _mm256_set1_pd(bias),
-        bound,
     };
     let whole = n - n % LANES;
     let grouped = n - n % (GROUP * LANES);
@@ -124,11 +123,14 @@ unsafe fn run<const TEST: bool, const BIAS: bool>(
     // slice (the caller's); `p` holds the pointers of the caller's arrays, borrowed mutably by
     // it.
     while i < grouped {
-        moved = unsafe { pass.vectors::<GROUP, TEST, BIAS>(p, (f, h), reference, dx2, i, moved) };
+        moved = unsafe {
+            pass.vectors::<GROUP, TEST, BIAS>(p, (f, h), reference, (dx2, bound), i, moved)
+        };
         i += GROUP * LANES;
     }
     while i < whole {
-        moved = unsafe { pass.vectors::<1, TEST, BIAS>(p, (f, h), reference, dx2, i, moved) };
+        moved =
+            unsafe { pass.vectors::<1, TEST, BIAS>(p, (f, h), reference, (dx2, bound), i, moved) };
         i += LANES;
     }
     (whole, _mm256_movemask_pd(moved) != 0)
@@ -139,8 +141,6 @@ struct Pass {
     c: Coefficients,
     /// The bias of the `r_2` target (m; read only where there is one).
     bias: __m256d,
-    /// The bound of the tested moves (m^2; read only where they are tested).
-    bound: __m256d,
 }
 
 impl Pass {
@@ -157,7 +157,7 @@ impl Pass {
         p: [*mut f64; 6],
         (f, h): (&[f64], &[f64]),
         reference: &[f64],
-        dx2: &mut [f64],
+        (dx2, bound): (&mut [f64], &[f64]),
         i: usize,
         mut moved: __m256d,
     ) -> __m256d {
@@ -214,7 +214,8 @@ impl Pass {
                 if TEST {
                     let sum = _mm256_add_pd(_mm256_loadu_pd(buffer), d2);
                     // `!(sum <= bound)`: also true for NaN, as in the scalar test.
-                    let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, self.bound);
+                    let b = _mm256_loadu_pd(bound.as_ptr().add(at(u)));
+                    let past = _mm256_cmp_pd::<_CMP_NLE_UQ>(sum, b);
                     moved = _mm256_or_pd(moved, past);
                 } else {
                     _mm256_storeu_pd(buffer, d2);

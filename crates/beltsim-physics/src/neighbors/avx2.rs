@@ -11,7 +11,8 @@
 
 use std::arch::x86_64::*;
 
-use super::{Found, Moves, Search};
+use super::moves::{Moves, SLACK};
+use super::{Found, Search};
 use crate::simd::avx2::{min_image, LANES, PACK};
 
 impl Search<'_> {
@@ -243,32 +244,37 @@ impl Moves {
         &mut self,
         (x, z): (&[f64], &[f64]),
         (x_ref, z_ref): (&[f64], &[f64]),
+        skins: &[f64],
     ) -> usize {
         let n = x.len();
         assert!(
-            z.len() >= n && x_ref.len() >= n && z_ref.len() >= n,
+            z.len() >= n && x_ref.len() >= n && z_ref.len() >= n && skins.len() >= n,
             "a slice of the moves is shorter than its discs"
         );
         let whole = n - n % LANES;
         let mut lo = self.lo.map(|v| _mm256_set1_pd(v));
         let mut hi = self.hi.map(|v| _mm256_set1_pd(v));
+        let (axis, diagonal) = (_mm256_set1_pd(SLACK[0]), _mm256_set1_pd(SLACK[1]));
         let mut finite = _mm256_setzero_pd();
         let mut i = 0;
         while i < whole {
             // SAFETY: the loads read `i..i + 4 <= n`, in bounds of every slice (checked above).
-            let (ux, uz) = unsafe {
+            let (ux, uz, s) = unsafe {
                 let at = |v: &[f64]| _mm256_loadu_pd(v.as_ptr().add(i));
                 (
                     _mm256_sub_pd(at(x), at(x_ref)),
                     _mm256_sub_pd(at(z), at(z_ref)),
+                    at(skins),
                 )
             };
             let sum = _mm256_add_pd(ux, uz);
             let p = [ux, uz, sum, _mm256_sub_pd(ux, uz)];
+            let (a, d) = (_mm256_mul_pd(s, axis), _mm256_mul_pd(s, diagonal));
+            let slack = [a, a, d, d];
             for k in 0..4 {
                 // `minpd(a, b)` is `a < b ? a : b`, as the scalar test.
-                lo[k] = _mm256_min_pd(p[k], lo[k]);
-                hi[k] = _mm256_max_pd(p[k], hi[k]);
+                lo[k] = _mm256_min_pd(_mm256_add_pd(p[k], slack[k]), lo[k]);
+                hi[k] = _mm256_max_pd(_mm256_sub_pd(p[k], slack[k]), hi[k]);
             }
             finite = _mm256_add_pd(finite, _mm256_sub_pd(sum, sum));
             i += LANES;

@@ -116,10 +116,12 @@ impl Simulation {
         if !same {
             return Err("the discs' diameters are those of another packing".into());
         }
-        let list = state
-            .list
-            .restored(n)
-            .ok_or_else(|| format!("the neighbour list does not fit {n} discs"))?;
+        let list = state.list.restored(n).ok_or_else(|| {
+            format!(
+                "the neighbour list does not fit {n} discs (or has no skin for each: a \
+                     checkpoint of a beltsim before per-disc skins)"
+            )
+        })?;
         self.permute_constants(&order);
         self.id = state.id;
         self.image = state.image;

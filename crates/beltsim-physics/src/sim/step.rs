@@ -120,7 +120,6 @@ impl Simulation {
         }
         let gravity_r2 = -0.5 * self.model.gravity_m_s2 * self.dt * self.dt;
         let overlap_limit = self.protocol.guards.max_overlap_fraction;
-        let max_drift_sq = 0.25 * self.list_geometry.skin * self.list_geometry.skin;
         // Set up once per call, not once per step (2 kB of zeros were 1% of a step at N = 200).
         let mut dx2: DriftScratch = [0.0; BLOCK];
         let mut moved = predict_both::<S>(
@@ -128,21 +127,15 @@ impl Simulation {
             &mut self.zs,
             &self.list.x_ref,
             &self.list.z_ref,
-            max_drift_sq,
+            &self.list.drift_sq,
             &mut dx2,
         );
-        let (skin, fixed) = (
-            self.list_geometry.skin,
-            self.list_geometry.obstacle.is_some(),
-        );
+        let fixed = self.list_geometry.obstacle.is_some();
         for k in 0..steps {
             if moved
-                && !self.list.holds_after_moves(
-                    (&self.xs.r[0], &self.zs.r[0]),
-                    skin,
-                    fixed,
-                    self.vectors,
-                )
+                && !self
+                    .list
+                    .holds_after_moves((&self.xs.r[0], &self.zs.r[0]), fixed, self.vectors)
             {
                 self.rebuild_list()?;
             }
@@ -183,7 +176,7 @@ impl Simulation {
                     gravity_r2,
                     &self.list.x_ref,
                     &self.list.z_ref,
-                    max_drift_sq,
+                    &self.list.drift_sq,
                     &mut dx2,
                     self.vectors,
                 );
@@ -199,25 +192,22 @@ mod tests {
 
     use crate::math::min_image;
 
-    /// Along a shaken bed's trajectory (the paper's scene at 40 Hz, two cycles), after every
-    /// step every pair that touches is in the list, brute force over all pairs; and the list
-    /// was often kept while some disc had moved by more than half the skin, so that the test
-    /// of the relative moves is what kept it.
-    #[test]
-    fn a_list_kept_by_the_relative_moves_holds_every_contact() {
-        let mut sim = crate::sim::settled_paper_bed();
+    /// Along a shaken bed's trajectory (`steps` steps), after every step every pair that
+    /// touches is in the list, brute force over all pairs. Returns the steps at which the list
+    /// was kept while some disc had moved by more than its own skin (so that the test of the
+    /// relative moves is what kept it) and the contacts seen.
+    fn contacts_are_listed(sim: &mut crate::Simulation, steps: u64) -> (usize, usize) {
         let (n, width) = (sim.n(), sim.model.width_m);
-        let half_skin_sq = 0.25 * sim.list_geometry.skin * sim.list_geometry.skin;
-        let (mut kept_past_half_skin, mut contacts) = (0, 0);
-        for step in 0..2 * sim.steps_per_cycle() {
+        let (mut kept_past_own_skin, mut contacts) = (0, 0);
+        for step in 0..steps {
             let builds = sim.list.builds;
             sim.advance(1).expect("a step");
             let (x, z) = (&sim.xs.r[0], &sim.zs.r[0]);
             let far = (0..n).any(|i| {
                 (x[i] - sim.list.x_ref[i]).powi(2) + (z[i] - sim.list.z_ref[i]).powi(2)
-                    > half_skin_sq
+                    > sim.list.drift_sq[i]
             });
-            kept_past_half_skin += usize::from(far && sim.list.builds == builds);
+            kept_past_own_skin += usize::from(far && sim.list.builds == builds);
             let listed: HashSet<(u32, u32)> = (sim.list.pair_i.iter().copied())
                 .zip(sim.list.pair_j.iter().copied())
                 .collect();
@@ -235,9 +225,41 @@ mod tests {
                 }
             }
         }
+        (kept_past_own_skin, contacts)
+    }
+
+    /// [`contacts_are_listed`] on the paper's scene at 40 Hz, two cycles: the list was often
+    /// kept while some disc had moved by more than its own skin.
+    #[test]
+    fn a_list_kept_by_the_relative_moves_holds_every_contact() {
+        let mut sim = crate::sim::settled_paper_bed();
+        let steps = 2 * sim.steps_per_cycle();
+        let (kept_past_own_skin, contacts) = contacts_are_listed(&mut sim, steps);
         assert!(
-            kept_past_half_skin > 200 && contacts > 100_000,
-            "{kept_past_half_skin} steps kept past half the skin, {contacts} contacts"
+            kept_past_own_skin > 200 && contacts > 100_000,
+            "{kept_past_own_skin} steps kept past a disc's own skin, {contacts} contacts"
+        );
+    }
+
+    /// The same for discs of diameters from 0.1 to 1.9 `<d>` (stiff contacts, the time step
+    /// chosen for them), where the small discs move fastest and get the widest skins.
+    #[test]
+    fn a_list_of_widely_spread_diameters_holds_every_contact() {
+        let mut model = crate::Model::paper();
+        let d = model.mean_diameter_m;
+        (model.diameter_min_m, model.diameter_max_m) = (0.1 * d, 1.9 * d);
+        model.contact.stiffness_per_s2 *= 20.0;
+        let mut protocol = crate::Protocol::paper(&model);
+        protocol.time_step = crate::model::TimeStep::Auto;
+        protocol.settle_max_s = 0.2;
+        let mut sim = crate::Simulation::new(model, protocol).expect("the scene");
+        sim.settle(&mut |_| {}).expect("settles");
+        sim.start_shaking();
+        let steps = sim.steps_per_cycle() / 2;
+        let (kept_past_own_skin, contacts) = contacts_are_listed(&mut sim, steps);
+        assert!(
+            kept_past_own_skin > 100 && contacts > 100_000,
+            "{kept_past_own_skin} steps kept past a disc's own skin, {contacts} contacts"
         );
     }
 }
