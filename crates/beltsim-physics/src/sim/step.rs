@@ -193,12 +193,14 @@ mod tests {
     use crate::math::min_image;
 
     /// Along a shaken bed's trajectory (`steps` steps), after every step every pair that
-    /// touches is in the list, brute force over all pairs. Returns the steps at which the list
-    /// was kept while some disc had moved by more than its own skin (so that the test of the
-    /// relative moves is what kept it) and the contacts seen.
-    fn contacts_are_listed(sim: &mut crate::Simulation, steps: u64) -> (usize, usize) {
+    /// touches is in the list, and every disc that touches the obstacle (if any) is among the
+    /// discs listed near it, brute force over all pairs and discs. Returns the steps at which
+    /// the list was kept while some disc had moved by more than its own skin (so that the test
+    /// of the relative moves is what kept it), the contacts seen (pairs and obstacle) and those
+    /// with the obstacle.
+    fn contacts_are_listed(sim: &mut crate::Simulation, steps: u64) -> (usize, usize, usize) {
         let (n, width) = (sim.n(), sim.model.width_m);
-        let (mut kept_past_own_skin, mut contacts) = (0, 0);
+        let (mut kept_past_own_skin, mut contacts, mut obstacle_contacts) = (0, 0, 0);
         for step in 0..steps {
             let builds = sim.list.builds;
             sim.advance(1).expect("a step");
@@ -211,6 +213,20 @@ mod tests {
             let listed: HashSet<(u32, u32)> = (sim.list.pair_i.iter().copied())
                 .zip(sim.list.pair_j.iter().copied())
                 .collect();
+            if let Some((xo, zo, ro)) = sim.list_geometry.obstacle {
+                for i in 0..n {
+                    let dx = min_image(xo - x[i], width, 0.5 * width);
+                    let sum = sim.radius[i] + ro;
+                    if dx * dx + (zo - z[i]).powi(2) < sum * sum {
+                        contacts += 1;
+                        obstacle_contacts += 1;
+                        assert!(
+                            sim.list.near_obstacle.contains(&(i as u32)),
+                            "step {step}: disc {i} touches the obstacle and is not listed"
+                        );
+                    }
+                }
+            }
             for i in 0..n {
                 for j in i + 1..n {
                     let dx = min_image(x[j] - x[i], width, 0.5 * width);
@@ -225,7 +241,7 @@ mod tests {
                 }
             }
         }
-        (kept_past_own_skin, contacts)
+        (kept_past_own_skin, contacts, obstacle_contacts)
     }
 
     /// [`contacts_are_listed`] on the paper's scene at 40 Hz, two cycles: the list was often
@@ -234,10 +250,36 @@ mod tests {
     fn a_list_kept_by_the_relative_moves_holds_every_contact() {
         let mut sim = crate::sim::settled_paper_bed();
         let steps = 2 * sim.steps_per_cycle();
-        let (kept_past_own_skin, contacts) = contacts_are_listed(&mut sim, steps);
+        let (kept_past_own_skin, contacts, _) = contacts_are_listed(&mut sim, steps);
         assert!(
             kept_past_own_skin > 200 && contacts > 100_000,
             "{kept_past_own_skin} steps kept past a disc's own skin, {contacts} contacts"
+        );
+    }
+
+    /// The same with the paper's obstacle of Fig. 7 (1.5 `<d>` at `(L/2, A_z)`), which the discs
+    /// hit every cycle: the discs near it listed within their skins and the obstacle's.
+    #[test]
+    fn a_list_near_an_obstacle_holds_every_contact() {
+        let mut model = crate::Model::paper();
+        let d = model.mean_diameter_m;
+        model.obstacle = Some(crate::model::Obstacle {
+            diameter_m: 1.5 * d,
+            x_m: 0.5 * model.width_m,
+            z_m: model.belt.amplitude_z_m,
+            mass: crate::model::ObstacleMass::Infinite,
+        });
+        let protocol = crate::Protocol::paper(&model);
+        let mut sim = crate::Simulation::new(model, protocol).expect("the scene");
+        sim.settle(&mut |_| {}).expect("settles");
+        sim.start_shaking();
+        let steps = sim.steps_per_cycle();
+        let (kept_past_own_skin, contacts, obstacle_contacts) =
+            contacts_are_listed(&mut sim, steps);
+        assert!(
+            kept_past_own_skin > 100 && contacts > 50_000 && obstacle_contacts > 500,
+            "{kept_past_own_skin} steps kept past a disc's own skin, {contacts} contacts, \
+             {obstacle_contacts} with the obstacle"
         );
     }
 
@@ -256,7 +298,7 @@ mod tests {
         sim.settle(&mut |_| {}).expect("settles");
         sim.start_shaking();
         let steps = sim.steps_per_cycle() / 2;
-        let (kept_past_own_skin, contacts) = contacts_are_listed(&mut sim, steps);
+        let (kept_past_own_skin, contacts, _) = contacts_are_listed(&mut sim, steps);
         assert!(
             kept_past_own_skin > 100 && contacts > 100_000,
             "{kept_past_own_skin} steps kept past a disc's own skin, {contacts} contacts"
