@@ -139,6 +139,22 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
         protocol.average_cycles,
         steps
     );
+    let (d, skin) = (model.mean_diameter_m, protocol.skin_m);
+    let skins = if protocol.skin_min_m < skin {
+        format!(
+            "pair skins {} to {} <d> (each disc's own, wider the faster it moves relative to the \
+             bed, for a list life of {} steps)",
+            protocol.skin_min_m / d,
+            skin / d,
+            protocol.skin_lifetime_steps
+        )
+    } else {
+        format!("pair skin {} <d> for every pair", skin / d)
+    };
+    println!(
+        "neighbour list   {skins}, cells of d_max + {} <d>",
+        skin / d
+    );
     let est = steps * model.count as f64 / PARTICLE_STEPS_PER_S;
     let est_max = need.particle_steps / PARTICLE_STEPS_PER_S;
     println!(
