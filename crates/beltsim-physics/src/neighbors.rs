@@ -247,9 +247,10 @@ impl VerletList {
         self.build_with_skins(x, z, radius, mass, None, g, vectors);
     }
 
-    /// [`Self::build_with`], each disc with its own skin `skins[i]` (m, at most half of
-    /// `g.skin`), or where that is `None` half of `g.skin` for every disc (the pair skin
-    /// `g.skin`). The obstacle's skin is half of `g.skin`.
+    /// [`Self::build_with`], each disc with its own skin `skins[i]` (m, taken into
+    /// `[0, g.skin / 2]`), or where that is `None` half of `g.skin` for every disc (the pair
+    /// skin `g.skin`). The obstacle's skin is half of `g.skin`. Panics where `skins` is shorter
+    /// than `x`.
     #[allow(clippy::too_many_arguments)]
     pub fn build_with_skins(
         &mut self,
@@ -270,7 +271,10 @@ impl VerletList {
         let half_skin = 0.5 * g.skin;
         self.skin_of.clear();
         match skins {
-            Some(s) => self.skin_of.extend(s[..n].iter().map(|v| v.min(half_skin))),
+            // `max` and `min` take the number where the other is NaN: a NaN skin is 0.
+            Some(s) => self
+                .skin_of
+                .extend(s[..n].iter().map(|v| v.max(0.0).min(half_skin))),
             None => self.skin_of.resize(n, half_skin),
         }
         self.drift_sq.clear();

@@ -29,6 +29,33 @@ pub(crate) fn check_model(model: &Model, protocol: &Protocol) -> Result<(), Setu
             reason,
         })
     };
+    if !(protocol.skin_m > 0.0 && protocol.skin_m.is_finite()) {
+        return bad(
+            "skin",
+            format!(
+                "the largest pair skin must be positive, got {:e} m",
+                protocol.skin_m
+            ),
+        );
+    }
+    if !(protocol.skin_min_m > 0.0 && protocol.skin_min_m <= protocol.skin_m) {
+        return bad(
+            "skin",
+            format!(
+                "the smallest pair skin must lie in (0, {:e}] m (the largest), got {:e} m",
+                protocol.skin_m, protocol.skin_min_m
+            ),
+        );
+    }
+    if !(protocol.skin_lifetime_steps >= 0.0 && protocol.skin_lifetime_steps.is_finite()) {
+        return bad(
+            "skin",
+            format!(
+                "the list's lifetime must be a finite number of steps >= 0, got {}",
+                protocol.skin_lifetime_steps
+            ),
+        );
+    }
     let reach = model.diameter_max_m + protocol.skin_m;
     if !(model.width_m > 2.0 * reach) {
         return bad(
@@ -190,6 +217,38 @@ mod tests {
     fn mean_sd(v: &[f64]) -> (f64, f64) {
         let r = beltsim_stats::Running::of(v);
         (r.mean, r.variance().sqrt())
+    }
+
+    /// The kernel refuses skins the list cannot work with: a smallest pair skin of zero, below
+    /// zero or above the largest, a largest of zero, a lifetime that is negative or not finite;
+    /// the defaults and one skin for every pair pass.
+    #[test]
+    fn skins_outside_their_ranges_are_refused() {
+        let model = Model::paper();
+        let d = model.mean_diameter_m;
+        let with = |skin: f64, min: f64, life: f64| Protocol {
+            skin_m: skin * d,
+            skin_min_m: min * d,
+            skin_lifetime_steps: life,
+            ..Protocol::paper(&model)
+        };
+        assert!(check_model(&model, &Protocol::paper(&model)).is_ok());
+        assert!(check_model(&model, &with(0.4, 0.4, 0.0)).is_ok());
+        for p in [
+            with(0.8, 0.0, 48.0),
+            with(0.8, -0.1, 48.0),
+            with(0.8, 0.9, 48.0),
+            with(0.0, 0.0, 48.0),
+            with(0.8, 0.2, -1.0),
+            with(0.8, 0.2, f64::NAN),
+            with(0.8, 0.2, f64::INFINITY),
+        ] {
+            let e = check_model(&model, &p).expect_err("refused");
+            assert!(
+                matches!(&e, SetupError::Invalid { what, .. } if what == "skin"),
+                "{e}"
+            );
+        }
     }
 
     #[test]
