@@ -178,10 +178,16 @@ impl VerletList {
         ] {
             v.reserve(r.capacity().saturating_sub(v.len()));
         }
-        self.drift_sq.clear();
-        self.drift_sq.extend(self.skin_of.iter().map(|s| s * s));
+        self.set_drift_bounds();
         self.touching.resize(pairs + WIDE_EXTRA, 0);
         Some(self)
+    }
+
+    /// [`Self::drift_sq`] from [`Self::skin_of`]: each disc's bound of the step loop's per-disc
+    /// test, squared once per build rather than once per step.
+    fn set_drift_bounds(&mut self) {
+        self.drift_sq.clear();
+        self.drift_sq.extend(self.skin_of.iter().map(|s| s * s));
     }
 
     /// Whether the list still holds every pair that can touch, judged by how far the discs at
@@ -277,8 +283,7 @@ impl VerletList {
                 .extend(s[..n].iter().map(|v| v.max(0.0).min(half_skin))),
             None => self.skin_of.resize(n, half_skin),
         }
-        self.drift_sq.clear();
-        self.drift_sq.extend(self.skin_of.iter().map(|s| s * s));
+        self.set_drift_bounds();
         self.obstacle_skin = half_skin;
         let last_pairs = self.pair_i.len();
         self.pair_i.clear();

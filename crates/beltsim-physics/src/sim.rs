@@ -558,11 +558,10 @@ impl Simulation {
     }
 
     /// Build the list on the discs as they are, each with its skin from its speed relative to
-    /// the bed's mean velocity.
+    /// the bed's mean velocity (the list caps it at half the largest pair skin).
     fn build_list(&mut self) {
         let n = self.n();
-        let hi = 0.5 * self.list_geometry.skin;
-        let lo = (0.5 * self.protocol.skin_min_m).min(hi);
+        let lo = 0.5 * self.protocol.skin_min_m;
         let lifetime = self.protocol.skin_lifetime_steps;
         let (vx, vz) = (&self.xs.r[1][..n], &self.zs.r[1][..n]);
         let inv_n = 1.0 / n.max(1) as f64;
@@ -572,7 +571,7 @@ impl Simulation {
         skins.clear();
         skins.extend(vx.iter().zip(vz).map(|(&x, &z)| {
             let (dx, dz) = (x - mean_x, z - mean_z);
-            (lo + lifetime * (dx * dx + dz * dz).sqrt()).max(lo).min(hi)
+            lo + lifetime * (dx * dx + dz * dz).sqrt()
         }));
         self.list.build_with_skins(
             &self.xs.r[0],
