@@ -5,7 +5,7 @@
 //! either.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
@@ -26,32 +26,82 @@ pub fn write_atomic_with(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> Result<()>,
 ) -> Result<()> {
-    let dir = match path.parent() {
+    let mut batch = Batch::default();
+    batch.stage_with(path, fill)?;
+    batch.commit()
+}
+
+/// Files replaced together, each atomically as by [`write_atomic`], with one sync of their
+/// folder: [`Batch::stage`] writes a file's temporary and syncs it, [`Batch::commit`] renames
+/// every staged file over its target, in the order staged, and then syncs each folder once (a
+/// folder's sync was a fifth of the writing of a run's five files). A batch dropped without a
+/// commit, or a stage that fails, removes the temporary files and leaves every target as it
+/// was.
+#[derive(Debug, Default)]
+pub struct Batch {
+    staged: Vec<(tempfile::NamedTempFile, PathBuf)>,
+}
+
+impl Batch {
+    /// Stage `bytes` as the next content of `path`.
+    pub fn stage(&mut self, path: &Path, bytes: &[u8]) -> Result<()> {
+        self.stage_with(path, |w| {
+            w.write_all(bytes)?;
+            Ok(())
+        })
+    }
+
+    /// Stage the content that `fill` writes as the next content of `path`.
+    pub fn stage_with(
+        &mut self,
+        path: &Path,
+        fill: impl FnOnce(&mut dyn Write) -> Result<()>,
+    ) -> Result<()> {
+        let dir = folder(path);
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(".beltsim-").suffix(".tmp");
+        // The permissions a plain file write gives (0666 less the umask), not the 0600 of a
+        // temporary file: others read these files.
+        #[cfg(unix)]
+        builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+        let mut tmp = builder
+            .tempfile_in(dir)
+            .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+        {
+            let mut w = std::io::BufWriter::new(tmp.as_file_mut());
+            fill(&mut w).with_context(|| format!("cannot write {}", path.display()))?;
+            w.flush()
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        tmp.as_file()
+            .sync_all()
+            .with_context(|| format!("cannot sync {} to the disk", tmp.path().display()))?;
+        self.staged.push((tmp, path.to_path_buf()));
+        Ok(())
+    }
+
+    /// Rename the staged files over their targets and sync their folders.
+    pub fn commit(self) -> Result<()> {
+        let mut folders: Vec<PathBuf> = Vec::new();
+        for (tmp, path) in self.staged {
+            tmp.persist(&path)
+                .map_err(|e| e.error)
+                .with_context(|| format!("cannot rename a temporary file to {}", path.display()))?;
+            let dir = folder(&path);
+            if !folders.iter().any(|f| f == dir) {
+                folders.push(dir.to_path_buf());
+            }
+        }
+        folders.iter().try_for_each(|d| sync_dir(d))
+    }
+}
+
+/// The folder of `path` (`.` for a bare file name).
+fn folder(path: &Path) -> &Path {
+    match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
-    };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".beltsim-").suffix(".tmp");
-    // The permissions a plain file write gives (0666 less the umask), not the 0600 of a
-    // temporary file: others read these files.
-    #[cfg(unix)]
-    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    let mut tmp = builder
-        .tempfile_in(dir)
-        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
-    {
-        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
-        fill(&mut w).with_context(|| format!("cannot write {}", path.display()))?;
-        w.flush()
-            .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    tmp.as_file()
-        .sync_all()
-        .with_context(|| format!("cannot sync {} to the disk", tmp.path().display()))?;
-    tmp.persist(path)
-        .map_err(|e| e.error)
-        .with_context(|| format!("cannot rename a temporary file to {}", path.display()))?;
-    sync_dir(dir)
 }
 
 /// Sync a folder, so that a rename into it survives a power loss. On systems where a folder
@@ -118,6 +168,48 @@ mod tests {
         assert!(format!("{e:#}").contains("b.txt"), "{e:#}");
         assert_eq!(std::fs::read(&p).expect("read"), b"kept");
         assert_eq!(std::fs::read_dir(&d).expect("list").count(), 1);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+    /// A batch replaces all its targets at its commit and none before; one that fails at a
+    /// stage, or is dropped, leaves every target whole and no temporary file.
+    #[test]
+    fn a_batch_replaces_all_its_files_at_the_commit_or_none() {
+        let d = scratch("batch");
+        let (a, b) = (d.join("a.csv"), d.join("b.csv"));
+        write_atomic(&a, b"a0").expect("a0");
+        write_atomic(&b, b"b0").expect("b0");
+        let list = |d: &Path| {
+            let mut names: Vec<_> = std::fs::read_dir(d)
+                .expect("list")
+                .map(|e| e.expect("entry").file_name().to_string_lossy().to_string())
+                .collect();
+            names.sort();
+            names
+        };
+        // Staged, not committed: the targets keep their content until the commit.
+        let mut batch = Batch::default();
+        batch.stage(&a, b"a1").expect("stage a");
+        batch.stage(&b, b"b1").expect("stage b");
+        assert_eq!(std::fs::read(&a).expect("read"), b"a0");
+        assert_eq!(list(&d).len(), 4, "{:?}", list(&d));
+        batch.commit().expect("commit");
+        assert_eq!(std::fs::read(&a).expect("read"), b"a1");
+        assert_eq!(std::fs::read(&b).expect("read"), b"b1");
+        assert_eq!(list(&d), ["a.csv", "b.csv"]);
+        // A stage that fails: the batch is dropped, the first file's new content with it.
+        let mut batch = Batch::default();
+        batch.stage(&a, b"a2").expect("stage a");
+        let e = batch
+            .stage_with(&b, |w| {
+                w.write_all(b"half")?;
+                anyhow::bail!("disk full")
+            })
+            .expect_err("must fail");
+        assert!(format!("{e:#}").contains("b.csv"), "{e:#}");
+        drop(batch);
+        assert_eq!(std::fs::read(&a).expect("read"), b"a1");
+        assert_eq!(std::fs::read(&b).expect("read"), b"b1");
+        assert_eq!(list(&d), ["a.csv", "b.csv"]);
         let _ = std::fs::remove_dir_all(&d);
     }
 }

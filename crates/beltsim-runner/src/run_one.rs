@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use beltsim_output::atomic::write_atomic;
+use beltsim_output::atomic::{write_atomic, Batch};
 use beltsim_output::progress::Bar;
 use beltsim_output::summary::{self, Summary};
 use beltsim_physics::{Event, Phase, Simulation};
@@ -126,19 +126,22 @@ pub fn run(
         blocks: &output.blocks,
     };
     let json = serde_json::to_vec_pretty(&result).context("cannot serialise the result")?;
-    write_atomic(
+    // The CSV files in one batch (one sync of the folder), then result.json: its presence
+    // means the run is complete.
+    let mut files = Batch::default();
+    files.stage(
         &out_dir.join("profiles.csv"),
         &summary::profiles_csv(&s.profiles)?,
     )?;
-    write_atomic(&out_dir.join("series.csv"), &summary::series_csv(&output)?)?;
-    write_atomic(&out_dir.join("blocks.csv"), &summary::blocks_csv(&output)?)?;
+    files.stage(&out_dir.join("series.csv"), &summary::series_csv(&output)?)?;
+    files.stage(&out_dir.join("blocks.csv"), &summary::blocks_csv(&output)?)?;
     if let Some(t) = summary::trajectory_csv(&output) {
-        write_atomic(&out_dir.join("trajectory.csv"), &t?)?;
+        files.stage(&out_dir.join("trajectory.csv"), &t?)?;
     }
     if let Some(t) = summary::snapshots_csv(&output) {
-        write_atomic(&out_dir.join("snapshots.csv"), &t?)?;
+        files.stage(&out_dir.join("snapshots.csv"), &t?)?;
     }
-    // result.json last: its presence means the run is complete.
+    files.commit()?;
     write_atomic(&out_dir.join("result.json"), &json)?;
     println!(
         "V_x = {:.6} +- {:.6} m/s ({:.4} of 2 pi f A_x; {} samples, correlation time {:.3e} s{})",
