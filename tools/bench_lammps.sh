@@ -65,6 +65,7 @@ parse_args() {
         esac
     done
     if ((QUICK)); then PAIRS=1; fi
+    ((BASH_VERSINFO[0] >= 5)) || die "needs bash 5 or newer (its clock, EPOCHREALTIME)"
     [[ $PHYSICS_TOL =~ ^[0-9]*\.?[0-9]+$ ]] || die "PHYSICS_TOL=$PHYSICS_TOL is not a number"
 }
 
@@ -159,17 +160,23 @@ time_kernel() {
 }
 
 # time_run_one N: particle-steps/s of a whole `beltsim run-one` (settling included) over the
-# process's wall time; the result stays in $WORK/run-N.
+# process's wall time; the result stays in $WORK/run-N. The shell pins itself (the process
+# inherits it) and reads its own clock, so that the timed span holds the process alone: a
+# `taskset` and a `date` process in it were 2-4 ms, up to 0.7% of a run at N = 200.
 time_run_one() {
     local n=$1 t0 t1 steps
     rm -rf "$WORK/run-$n"
-    t0=$(date +%s.%N)
-    pinned "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
+    if command -v taskset >/dev/null; then
+        taskset -p -c 0 "$BASHPID" >/dev/null || die "taskset -p failed"
+    fi
+    t0=$EPOCHREALTIME
+    OMP_NUM_THREADS=1 "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
         --set particles.count="$n" --set box.width_d=$((n / 10)) \
         --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null || die "beltsim run-one failed"
-    t1=$(date +%s.%N)
+    t1=$EPOCHREALTIME
     steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
-    awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" 'BEGIN { print n * s / (b - a) }'
+    # The clock's decimal separator is the locale's.
+    awk -v n="$n" -v s="$steps" -v a="${t0/,/.}" -v b="${t1/,/.}" 'BEGIN { print n * s / (b - a) }'
 }
 
 # physics_check: LAMMPS's V_x and mean height above the belt over a 45 + 45 cycle run at
