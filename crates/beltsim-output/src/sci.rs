@@ -46,17 +46,41 @@ fn pow10(k: i32) -> Option<f64> {
     table.get(at).copied().filter(|p| p.is_normal())
 }
 
-/// Write `v` as `format!("{v:.decimals$e}")` does (`-1.234567890e-3`, `2.500e0`).
-pub fn write_sci(w: &mut dyn Write, v: f64, decimals: usize) -> fmt::Result {
-    let Some((q, exponent)) = digits(v, decimals) else {
-        return write!(w, "{v:.decimals$e}");
-    };
+/// The longest text [`sci_text`] gives: a sign, `MAX_DECIMALS + 1` digits, the point, "e", the
+/// exponent's sign and its three digits.
+const TEXT_MAX: usize = MAX_DECIMALS + 8;
+
+/// A number's text in scientific notation, on the stack ([`sci_text`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SciText {
+    bytes: [u8; TEXT_MAX],
+    len: usize,
+}
+
+impl SciText {
+    /// The text's bytes: ASCII digits, signs, the point and "e".
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..self.len]
+    }
+
+    /// The text.
+    pub fn as_str(&self) -> Result<&str, fmt::Error> {
+        std::str::from_utf8(self.as_bytes()).map_err(|_| fmt::Error)
+    }
+}
+
+/// The text of `format!("{v:.decimals$e}")` (`-1.234567890e-3`, `2.500e0`) where this module
+/// decides it, `None` where the standard formatter must write it (see the module).
+pub fn sci_text(v: f64, decimals: usize) -> Option<SciText> {
+    let (q, exponent) = digits(v, decimals)?;
     // The text in one piece: sign, digits, point, "e", the exponent (at most 3 digits).
-    let mut text = [0u8; MAX_DECIMALS + 10];
-    let mut len = 0;
+    let mut t = SciText {
+        bytes: [0; TEXT_MAX],
+        len: 0,
+    };
     let mut put = |b: u8| {
-        text[len] = b;
-        len += 1;
+        t.bytes[t.len] = b;
+        t.len += 1;
     };
     if v < 0.0 {
         put(b'-');
@@ -85,8 +109,15 @@ pub fn write_sci(w: &mut dyn Write, v: f64, decimals: usize) -> fmt::Result {
             put(b'0' + (e / place % 10) as u8);
         }
     }
-    // Only ASCII digits and signs were put.
-    w.write_str(std::str::from_utf8(&text[..len]).map_err(|_| fmt::Error)?)
+    Some(t)
+}
+
+/// Write `v` as `format!("{v:.decimals$e}")` does ([`sci_text`], or the standard formatter).
+pub fn write_sci(w: &mut dyn Write, v: f64, decimals: usize) -> fmt::Result {
+    match sci_text(v, decimals) {
+        Some(t) => w.write_str(t.as_str()?),
+        None => write!(w, "{v:.decimals$e}"),
+    }
 }
 
 /// The `decimals + 1` digits of `|v|` rounded, as an integer in `[10^decimals, 10^(decimals +

@@ -3,7 +3,7 @@
 //! every CSV). Densities and bin heights come from
 //! [`crate::run_metrics`], as a study's records compute them.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use beltsim_physics::{Model, Protocol, RunOutput};
 use beltsim_stats::{blocking, Blocking, Running};
 use serde::Serialize;
@@ -206,35 +206,35 @@ pub fn profiles_csv(p: &Profiles) -> Result<Vec<u8>> {
     tabular::to_csv(&rows)
 }
 
-#[derive(Default, Serialize)]
-struct SeriesRow {
-    #[serde(serialize_with = "tabular::sci9")]
-    time_s: f64,
-    averaged: u8,
-    #[serde(serialize_with = "tabular::sci9")]
-    vx_m_s: f64,
-    #[serde(serialize_with = "tabular::sci9")]
-    kinetic: f64,
-    #[serde(serialize_with = "tabular::sci9")]
-    momentum_x: f64,
-    #[serde(serialize_with = "tabular::sci3")]
-    energy_residual: f64,
-}
+/// The columns of `series.csv`.
+const SERIES_COLUMNS: [&str; 6] = [
+    "time_s",
+    "averaged",
+    "vx_m_s",
+    "kinetic",
+    "momentum_x",
+    "energy_residual",
+];
 
-/// CSV of the per-sample series (`series.csv`).
+/// CSV of the per-sample series (`series.csv`): the time, whether the sample is averaged (1) or
+/// of the transient (0), V_x, the kinetic energy and the x momentum in [`tabular::sci9`]'s
+/// notation, the energy balance's residual in [`tabular::sci3`]'s. Written cell by cell, not in
+/// serde rows: it is the one file of tens of thousands of numbers in every run (45000 in the
+/// paper's), and a row each was a third of its writing.
 pub fn series_csv(out: &RunOutput) -> Result<Vec<u8>> {
     let s = &out.series;
-    let rows: Vec<SeriesRow> = (0..s.time_s.len())
-        .map(|k| SeriesRow {
-            time_s: s.time_s[k],
-            averaged: u8::from(k >= s.first_averaged),
-            vx_m_s: s.vx_m_s[k],
-            kinetic: s.kinetic[k],
-            momentum_x: s.momentum_x[k],
-            energy_residual: s.energy_residual[k],
-        })
-        .collect();
-    tabular::to_csv(&rows)
+    let mut w = csv::Writer::from_writer(Vec::with_capacity(72 * s.time_s.len() + 64));
+    w.write_record(SERIES_COLUMNS).context("csv header")?;
+    for k in 0..s.time_s.len() {
+        tabular::write_sci_cell(&mut w, s.time_s[k], 9)?;
+        w.write_field(if k >= s.first_averaged { "1" } else { "0" })?;
+        for v in [s.vx_m_s[k], s.kinetic[k], s.momentum_x[k]] {
+            tabular::write_sci_cell(&mut w, v, 9)?;
+        }
+        tabular::write_sci_cell(&mut w, s.energy_residual[k], 3)?;
+        w.write_record(None::<&[u8]>).context("csv row")?;
+    }
+    w.into_inner().context("csv")
 }
 
 #[derive(Default, Serialize)]

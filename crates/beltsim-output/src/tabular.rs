@@ -1,5 +1,7 @@
 //! Every CSV file beltsim writes: serde rows written by the `csv` crate (a text with a comma, a
-//! quote or a line break is quoted, never altered), through the one atomic writer.
+//! quote or a line break is quoted, never altered), through the one atomic writer; a file of
+//! tens of thousands of numbers (`series.csv`) cell by cell, with [`write_sci_cell`] giving the
+//! text of [`sci9`] and [`sci3`].
 //!
 //! One policy for numbers, in every file: a number without a finite value (an undefined standard
 //! error of one seed, a bin no disc visited) is an empty cell. The `serialize_with` helpers of
@@ -14,12 +16,12 @@ use anyhow::{Context, Result};
 use serde::{Serialize, Serializer};
 
 use crate::atomic::write_atomic;
-use crate::sci::write_sci;
+use crate::sci::sci_text;
 
-/// `v` in scientific notation with 9 decimals (the text of `{:.9e}`, [`write_sci`]), empty when
-/// not finite.
+/// `v` in scientific notation with 9 decimals (the text of `{:.9e}`,
+/// [`crate::sci::write_sci`]), empty when not finite.
 pub fn sci9<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |w, v| write_sci(w, v, 9))
+    sci_or_none(*v, 9, s)
 }
 
 /// [`sci9`] of an optional number (`None` is an empty cell).
@@ -29,7 +31,36 @@ pub fn sci9_opt<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error>
 
 /// `v` in scientific notation with 3 decimals (the text of `{:.3e}`), empty when not finite.
 pub fn sci3<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    fmt_or_none(*v, s, |w, v| write_sci(w, v, 3))
+    sci_or_none(*v, 3, s)
+}
+
+/// `v` with `decimals` decimals in scientific notation ([`sci_text`]), or no value when not
+/// finite.
+fn sci_or_none<S: Serializer>(v: f64, decimals: usize, s: S) -> Result<S::Ok, S::Error> {
+    if !v.is_finite() {
+        return s.serialize_none();
+    }
+    match sci_text(v, decimals) {
+        Some(t) => s.serialize_str(t.as_str().map_err(serde::ser::Error::custom)?),
+        None => s.serialize_str(&format!("{v:.decimals$e}")),
+    }
+}
+
+/// Write `v` as the next cell of `w`'s record in the notation of [`sci9`] (`decimals` = 9) or
+/// [`sci3`] (3), an empty cell when not finite: a serde row's text, for a file written cell by
+/// cell.
+pub fn write_sci_cell<W: std::io::Write>(
+    w: &mut csv::Writer<W>,
+    v: f64,
+    decimals: usize,
+) -> csv::Result<()> {
+    if !v.is_finite() {
+        return w.write_field(b"");
+    }
+    match sci_text(v, decimals) {
+        Some(t) => w.write_field(t.as_bytes()),
+        None => w.write_field(format!("{v:.decimals$e}")),
+    }
 }
 
 /// `v` with 6 decimals (`{:.6}`), empty when not finite.
@@ -232,5 +263,47 @@ mod tests {
         let text =
             String::from_utf8(to_csv_with_header(&header, rows).expect("csv")).expect("utf8");
         assert_eq!(text, "p,a,b,z\n0,\"1,5\",x,0.25\n1,2,y,\n");
+    }
+    #[derive(Default, Serialize)]
+    struct Sci {
+        #[serde(serialize_with = "sci9")]
+        nine: f64,
+        #[serde(serialize_with = "sci3")]
+        three: f64,
+    }
+
+    /// A file written cell by cell has the text of serde rows: numbers of every kind (ties of
+    /// the rounding, a carry into the next power, subnormals, the extremes, the undefined).
+    #[test]
+    fn cells_written_one_by_one_read_as_serde_rows() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0 / 3.0,
+            -2.345_678_901_234e-7,
+            9.999_999_999_5,
+            0.125,
+            1e300,
+            -1e-300,
+            5e-324,
+            f64::MAX,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let rows: Vec<Sci> = values.iter().map(|&v| Sci { nine: v, three: v }).collect();
+        let by_rows = to_csv(&rows).expect("rows");
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(["nine", "three"]).expect("header");
+        for &v in &values {
+            write_sci_cell(&mut w, v, 9).expect("cell");
+            write_sci_cell(&mut w, v, 3).expect("cell");
+            w.write_record(None::<&[u8]>).expect("record");
+        }
+        let by_cells = w.into_inner().expect("csv");
+        assert_eq!(
+            String::from_utf8(by_cells).expect("utf8"),
+            String::from_utf8(by_rows).expect("utf8")
+        );
     }
 }
