@@ -8,10 +8,11 @@
 # pair gran/hooke) runs it in the belt frame from tools/lammps/*.in; see scene.in for the unit
 # mapping. The script settles one LAMMPS packing per N (not timed), then takes K rounds, each
 # a pair at N = 200 and then one at N = 20000, a pair being a timed LAMMPS shaking run,
-# `beltsim bench` (the kernel, Gear 6) and a full `beltsim run-one` (settling, 45 + 45 cycles,
-# the default sampling and output). Both codes shake 10 cycles before they are timed, as
-# `beltsim bench` does (the transient's first cycles are cheaper than the steady state; see
-# WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
+# `beltsim bench` (the kernel, Gear 6, the median of its repetitions) and full `beltsim
+# run-one`s (settling, 45 + 45 cycles, the default sampling and output; as many as fit in
+# about 3 s, at least one, their median: see time_run_one). Both codes shake 10 cycles before
+# they are timed, as `beltsim bench` does (the transient's first cycles are cheaper than the
+# steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
 # own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
 # (V_x and the mean height above the belt in both codes), and exits non-zero where they differ
 # by more than PHYSICS_TOL (default 0.15, relative). Every measurement is pinned to CPU 0 when
@@ -159,24 +160,37 @@ time_kernel() {
     json "$WORK/bench.json" "j[0]['particle_steps_per_s']"
 }
 
-# time_run_one N: particle-steps/s of a whole `beltsim run-one` (settling included) over the
-# process's wall time; the result stays in $WORK/run-N. The shell pins itself (the process
-# inherits it) and reads its own clock, so that the timed span holds the process alone: a
-# `taskset` and a `date` process in it were 2-4 ms, up to 0.7% of a run at N = 200.
+# time_run_one N: particle-steps/s of whole `beltsim run-one`s (settling included) over the
+# process's wall time, and how many: run-ones are repeated until RUN_REPEAT_S seconds of them
+# have passed (at least one) and the median is taken, as `beltsim bench` takes the median of its
+# repetitions (a run-one at N = 200 lasts half a second, and one of a few hundred ms more, a
+# sync behind the machine's other writes say, was a third of its rate; at N = 20000 one lasts a
+# minute or two). The last run stays in $WORK/run-N. The shell pins itself (the process inherits
+# it) and reads its own clock, so that the timed span holds the process alone: a `taskset` and
+# a `date` process in it were 2-4 ms, up to 0.7% of a run at N = 200. Before each run the
+# disk's pending writes are flushed (`sync`, not timed), so that the run's own syncs do not
+# wait behind the script's earlier ones.
 time_run_one() {
-    local n=$1 t0 t1 steps
-    rm -rf "$WORK/run-$n"
+    local n=$1 t0 t1 steps spent=0 rates=()
     if command -v taskset >/dev/null; then
         taskset -p -c 0 "$BASHPID" >/dev/null || die "taskset -p failed"
     fi
-    t0=$EPOCHREALTIME
-    OMP_NUM_THREADS=1 "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
-        --set particles.count="$n" --set box.width_d=$((n / 10)) \
-        --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null || die "beltsim run-one failed"
-    t1=$EPOCHREALTIME
-    steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
-    # The clock's decimal separator is the locale's.
-    awk -v n="$n" -v s="$steps" -v a="${t0/,/.}" -v b="${t1/,/.}" 'BEGIN { print n * s / (b - a) }'
+    while :; do
+        rm -rf "$WORK/run-$n"
+        sync
+        t0=$EPOCHREALTIME
+        OMP_NUM_THREADS=1 "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
+            --set particles.count="$n" --set box.width_d=$((n / 10)) \
+            --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null || die "beltsim run-one failed"
+        t1=$EPOCHREALTIME
+        # The clock's decimal separator is the locale's.
+        t0=${t0/,/.} t1=${t1/,/.}
+        steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
+        rates+=("$(awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" 'BEGIN { print n * s / (b - a) }')")
+        spent=$(awk -v s="$spent" -v a="$t0" -v b="$t1" 'BEGIN { print s + b - a }')
+        awk -v s="$spent" -v m="$RUN_REPEAT_S" 'BEGIN { exit !(s < m) }' || break
+    done
+    echo "$(printf '%s\n' "${rates[@]}" | median) ${#rates[@]}"
 }
 
 # physics_check: LAMMPS's V_x and mean height above the belt over a 45 + 45 cycle run at
@@ -194,12 +208,13 @@ physics_check() {
 # measure_pair N K: pair K at N discs, a LAMMPS run, the kernel and a run-one one after the
 # other; appends the rates to LIST_LAMMPS/KERNEL/RUN[N].
 measure_pair() {
-    local n=$1 k=$2 l b e
+    local n=$1 k=$2 l b e reps
     l=$(time_lammps "$n")
     b=$(time_kernel "$n")
     e=$(time_run_one "$n")
-    printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g\n' \
-        "$n" "$k" "$l" "$b" "$e" >&2
+    read -r e reps <<<"$e"
+    printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g (median of %d)\n' \
+        "$n" "$k" "$l" "$b" "$e" "$reps" >&2
     LIST_LAMMPS[$n]+=" $l" LIST_KERNEL[$n]+=" $b" LIST_RUN[$n]+=" $e"
 }
 
@@ -288,12 +303,12 @@ main() {
     find_lammps
     find_beltsim
     if ((QUICK)); then
-        SETTLE_MAX_S=0.05 LAMMPS_TARGET=1e7 CHECK_CYCLES=5 WARM_CYCLES=2
+        SETTLE_MAX_S=0.05 LAMMPS_TARGET=1e7 CHECK_CYCLES=5 WARM_CYCLES=2 RUN_REPEAT_S=0
         BENCH_QUICK=(--quick)
         RUN_SETS=(--set protocol.settle_max_s=0.05 --set protocol.transient_cycles=5
             --set protocol.average_cycles=5)
     else
-        SETTLE_MAX_S=5 LAMMPS_TARGET=1e8 CHECK_CYCLES=45 WARM_CYCLES=10
+        SETTLE_MAX_S=5 LAMMPS_TARGET=1e8 CHECK_CYCLES=45 WARM_CYCLES=10 RUN_REPEAT_S=3
         BENCH_QUICK=()
         RUN_SETS=()
     fi
