@@ -170,6 +170,7 @@ mod tests {
         assert_eq!(std::fs::read_dir(&d).expect("list").count(), 1);
         let _ = std::fs::remove_dir_all(&d);
     }
+
     /// A batch replaces all its targets at its commit and none before; one that fails at a
     /// stage, or is dropped, leaves every target whole and no temporary file.
     #[test]

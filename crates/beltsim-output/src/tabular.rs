@@ -264,6 +264,7 @@ mod tests {
             String::from_utf8(to_csv_with_header(&header, rows).expect("csv")).expect("utf8");
         assert_eq!(text, "p,a,b,z\n0,\"1,5\",x,0.25\n1,2,y,\n");
     }
+
     #[derive(Default, Serialize)]
     struct Sci {
         #[serde(serialize_with = "sci9")]
