@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use beltsim_study::{Plan, RunSpec};
 
-use crate::atomic::write_atomic;
+use crate::atomic::Batch;
 use crate::figures::labels;
 use crate::point_stats::PointStats;
 use crate::record::{AttemptStart, RunRecord};
@@ -296,10 +296,13 @@ pub fn csv_bytes(plan: &Plan, results: &Results) -> Result<Vec<u8>> {
     )
 }
 
-/// Write `results.json` and `results.csv` into `dir` (atomically).
+/// Write `results.json` and `results.csv` into `dir`, atomically and together (one
+/// [`Batch`]): both texts are made before either file is replaced.
 pub fn write(dir: &Path, plan: &Plan, results: &Results) -> Result<()> {
     let json = serde_json::to_vec_pretty(results).context("serialise results")?;
-    write_atomic(&dir.join("results.json"), &json)?;
     let csv = csv_bytes(plan, results).context("results.csv")?;
-    write_atomic(&dir.join("results.csv"), &csv)
+    let mut files = Batch::default();
+    files.stage(&dir.join("results.json"), &json)?;
+    files.stage(&dir.join("results.csv"), &csv)?;
+    files.commit()
 }
