@@ -64,11 +64,7 @@ pub struct VerletList {
     /// Every disc's own skin at the last build (m): the pair (i, j) is listed within
     /// `r_i + r_j + s_i + s_j`, and the list holds while each disc's move, less a move common
     /// to all, stays within its skin ([`VerletList::holds_after_moves`]).
-    #[serde(default)]
     pub skin_of: Vec<f64>,
-    /// The obstacle's skin (m): a disc is listed near it within `r_i + s_i + r_o + s_o`.
-    #[serde(default)]
-    pub obstacle_skin: f64,
     /// `s_i^2` of every disc (m^2), the bound of the step loop's per-disc test of the moves.
     #[serde(skip)]
     pub drift_sq: Vec<f64>,
@@ -106,6 +102,15 @@ pub struct ListGeometry {
     pub obstacle: Option<(f64, f64, f64)>,
 }
 
+impl ListGeometry {
+    /// The skin of the obstacle (m), half of the largest pair skin: a disc is listed near it
+    /// within `r_i + s_i + r_o + s_o`, and the list's test of the moves counts the obstacle's
+    /// (none) with this skin.
+    pub fn obstacle_skin(&self) -> f64 {
+        0.5 * self.skin
+    }
+}
+
 impl VerletList {
     /// An empty list with room for `n` discs.
     pub fn with_capacity(n: usize) -> Self {
@@ -119,7 +124,6 @@ impl VerletList {
             x_ref: Vec::with_capacity(n),
             z_ref: Vec::with_capacity(n),
             skin_of: Vec::with_capacity(n),
-            obstacle_skin: 0.0,
             drift_sq: Vec::with_capacity(n),
             cell_of: Vec::with_capacity(n),
             cell_start: Vec::with_capacity(4 * n + 64),
@@ -193,8 +197,9 @@ impl VerletList {
     /// Whether the list still holds every pair that can touch, judged by how far the discs at
     /// `(x, z)` (m) moved from the build's positions relative to one another, each against its
     /// own skin (`neighbors/moves.rs`): the step loop asks where a disc has moved by its skin,
-    /// and rebuilds only where the answer is no. `fixed`, where the list holds the discs near
-    /// a fixed obstacle, counts the obstacle's move, none, with its skin, among them. False
+    /// and rebuilds only where the answer is no. `fixed`, the skin of a fixed obstacle whose
+    /// nearby discs the list holds ([`ListGeometry::obstacle_skin`]), counts the obstacle's
+    /// move, none, among them. False
     /// where a move is not finite, or the list has no reference or skin for each disc.
     /// `vectors` picks the loop (the explicit AVX2 loop at AVX2 and AVX-512 where the CPU runs
     /// them): every width gives the same answer.
@@ -202,7 +207,7 @@ impl VerletList {
     pub fn holds_after_moves(
         &self,
         (x, z): (&[f64], &[f64]),
-        fixed: bool,
+        fixed: Option<f64>,
         vectors: Vectors,
     ) -> bool {
         let n = x.len();
@@ -210,7 +215,7 @@ impl VerletList {
         if z.len() != n || self.x_ref.len() != n || self.z_ref.len() != n || skins.len() != n {
             return false;
         }
-        let mut m = Moves::new(fixed.then_some(self.obstacle_skin));
+        let mut m = Moves::new(fixed);
         let refs = (&self.x_ref[..], &self.z_ref[..]);
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
@@ -255,8 +260,8 @@ impl VerletList {
 
     /// [`Self::build_with`], each disc with its own skin `skins[i]` (m, taken into
     /// `[0, g.skin / 2]`), or where that is `None` half of `g.skin` for every disc (the pair
-    /// skin `g.skin`). The obstacle's skin is half of `g.skin`. Panics where `skins` is shorter
-    /// than `x`.
+    /// skin `g.skin`); the obstacle's is [`ListGeometry::obstacle_skin`]. Panics where `skins`
+    /// is shorter than `x`.
     #[allow(clippy::too_many_arguments)]
     pub fn build_with_skins(
         &mut self,
@@ -284,7 +289,6 @@ impl VerletList {
             None => self.skin_of.resize(n, half_skin),
         }
         self.set_drift_bounds();
-        self.obstacle_skin = half_skin;
         let last_pairs = self.pair_i.len();
         self.pair_i.clear();
         self.pair_j.clear();
@@ -297,10 +301,11 @@ impl VerletList {
         let columns = (g.width / min_cell_side).floor() as usize;
 
         if let Some((xo, zo, ro)) = g.obstacle {
+            let obstacle_reach = ro + g.obstacle_skin();
             for i in 0..n {
                 let dx = min_image(xo - x[i], g.width, half_width);
                 let dz = zo - z[i];
-                let c = (radius[i] + self.skin_of[i]) + (ro + half_skin);
+                let c = (radius[i] + self.skin_of[i]) + obstacle_reach;
                 if dx * dx + dz * dz < c * c {
                     self.near_obstacle.push(i as u32);
                 }

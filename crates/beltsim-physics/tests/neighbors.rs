@@ -299,12 +299,11 @@ fn holds(refs: &[(f64, f64)], u: &[(f64, f64)], skins: &[f64], fixed: Option<f64
     list.x_ref = refs.iter().map(|r| r.0).collect();
     list.z_ref = refs.iter().map(|r| r.1).collect();
     list.skin_of = skins.to_vec();
-    list.obstacle_skin = fixed.unwrap_or(0.0);
     let x: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.0 + m.0).collect();
     let z: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.1 + m.1).collect();
     let answers: Vec<bool> = Vectors::available()
         .into_iter()
-        .map(|v| list.holds_after_moves((&x, &z), fixed.is_some(), v))
+        .map(|v| list.holds_after_moves((&x, &z), fixed, v))
         .collect();
     assert!(
         answers.iter().all(|&a| a == answers[0]),
@@ -403,6 +402,6 @@ fn relative_moves_of_a_fixed_body_a_non_finite_move_and_no_references() {
     // A list never built has no references: not kept.
     let x = vec![0.0; 9];
     for v in Vectors::available() {
-        assert!(!VerletList::default().holds_after_moves((&x, &x), false, v));
+        assert!(!VerletList::default().holds_after_moves((&x, &x), None, v));
     }
 }

@@ -85,6 +85,6 @@ impl Moves {
 /// `v - v`: 0 where `v` is finite, NaN where it is not.
 #[inline(always)]
 #[allow(clippy::eq_op)]
-pub(super) fn zero_if_finite(v: f64) -> f64 {
+fn zero_if_finite(v: f64) -> f64 {
     v - v
 }

@@ -130,7 +130,8 @@ impl Simulation {
             &self.list.drift_sq,
             &mut dx2,
         );
-        let fixed = self.list_geometry.obstacle.is_some();
+        let g = &self.list_geometry;
+        let fixed = g.obstacle.map(|_| g.obstacle_skin());
         for k in 0..steps {
             if moved
                 && !self
