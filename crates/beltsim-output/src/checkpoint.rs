@@ -26,8 +26,9 @@ use crate::record::record_path;
 pub use crate::record::AttemptStart;
 
 /// Format version of the checkpoints (1: the first; 2: settling's cursor keeps the last mean
-/// squared velocity, and a settling state is at settling's time step).
-pub const CHECKPOINT_VERSION: u32 = 2;
+/// squared velocity, and a settling state is at settling's time step; 3: the neighbour list
+/// keeps each disc's skin).
+pub const CHECKPOINT_VERSION: u32 = 3;
 
 /// The build that writes checkpoints: another version's may lay out the state differently.
 pub const BUILD: &str = env!("CARGO_PKG_VERSION");

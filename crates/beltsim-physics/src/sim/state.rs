@@ -117,10 +117,7 @@ impl Simulation {
             return Err("the discs' diameters are those of another packing".into());
         }
         let list = state.list.restored(n).ok_or_else(|| {
-            format!(
-                "the neighbour list does not fit {n} discs (or has no skin for each: a \
-                     checkpoint of a beltsim before per-disc skins)"
-            )
+            format!("the neighbour list does not fit {n} discs (a reference and a skin for each)")
         })?;
         self.permute_constants(&order);
         self.id = state.id;
