@@ -12,11 +12,11 @@
 # run-one`s (settling, 45 + 45 cycles, the default sampling and output; as many as fit in
 # about 3 s, at least one, their median: see time_run_one). Both codes shake 10 cycles before
 # they are timed, as `beltsim bench` does (the transient's first cycles are cheaper than the
-# steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
-# own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
-# (V_x and the mean height above the belt in both codes), and exits non-zero where they differ
-# by more than PHYSICS_TOL (default 0.15, relative). Every measurement is pinned to CPU 0 when
-# taskset exists.
+# steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the
+# medians of the pairs' own ratios (of runs minutes apart, not the whole sitting), and a
+# physics check at N = 200 (V_x and the mean height above the belt in both codes), and exits
+# non-zero where they differ by more than PHYSICS_TOL (default 0.15, relative). Every
+# measurement is pinned to CPU 0 when taskset exists.
 #
 # Usage: tools/bench_lammps.sh [--pairs K] [--quick]
 #   --pairs K  rounds, each a measurement pair at each N (default 3)
@@ -181,12 +181,14 @@ time_run_one() {
         t0=$EPOCHREALTIME
         OMP_NUM_THREADS=1 "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
             --set particles.count="$n" --set box.width_d=$((n / 10)) \
-            --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null || die "beltsim run-one failed"
+            --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null ||
+            die "beltsim run-one failed"
         t1=$EPOCHREALTIME
         # The clock's decimal separator is the locale's.
         t0=${t0/,/.} t1=${t1/,/.}
         steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
-        rates+=("$(awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" 'BEGIN { print n * s / (b - a) }')")
+        rates+=("$(awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" \
+            'BEGIN { print n * s / (b - a) }')")
         spent=$(awk -v s="$spent" -v a="$t0" -v b="$t1" 'BEGIN { print s + b - a }')
         awk -v s="$spent" -v m="$RUN_REPEAT_S" 'BEGIN { exit !(s < m) }' || break
     done
@@ -213,8 +215,9 @@ measure_pair() {
     b=$(time_kernel "$n")
     e=$(time_run_one "$n")
     read -r e reps <<<"$e"
-    printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g (median of %d)\n' \
-        "$n" "$k" "$l" "$b" "$e" "$reps" >&2
+    printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g' \
+        "$n" "$k" "$l" "$b" "$e" >&2
+    printf ' (median of %d)\n' "$reps" >&2
     LIST_LAMMPS[$n]+=" $l" LIST_KERNEL[$n]+=" $b" LIST_RUN[$n]+=" $e"
 }
 
