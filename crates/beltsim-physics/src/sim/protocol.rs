@@ -176,31 +176,21 @@ impl Simulation {
     }
 
     /// The sums over the discs that a sample, the energy check and [`Simulation::kinetic_energy`]
-    /// take, in one pass: four independent running sums, each added in disc order (the kinetic
-    /// energy, V_x and the momentum from `0.0`, the gravitational energy from `-0.0`, as the
-    /// separate sums this pass replaced did, so the same bits); one pass instead of four lets
-    /// the core overlap the four chains of dependent additions.
+    /// take, in one pass ([`lane_sums`]: each sum in four lanes, disc `i` in lane `i % 4`), the
+    /// constants (`1/2`, `1/dt`, g) applied to the folded sums. The lanes let the additions run
+    /// side by side in vector registers: at N = 200 a call took 130 ns against 350 ns for one
+    /// running sum of each term in disc order (with the constants in every term).
     pub(crate) fn disc_sums(&self) -> DiscSums {
         let n = self.n();
         let (x1, z0, z1) = (&self.xs.r[1][..n], &self.zs.r[0][..n], &self.zs.r[1][..n]);
-        let mass = &self.mass[..n];
-        let (inv_dt, inv_dt2) = (1.0 / self.dt, 1.0 / (self.dt * self.dt));
-        let g = self.model.gravity_m_s2;
-        let mut s = DiscSums {
-            kinetic: 0.0,
-            gravitational: -0.0,
-            vx_m_s: 0.0,
-            momentum_x: 0.0,
-        };
-        for i in 0..n {
-            let (vx, vz) = (x1[i], z1[i]);
-            s.kinetic += 0.5 * mass[i] * (vx * vx + vz * vz) * inv_dt2;
-            s.gravitational += mass[i] * g * z0[i];
-            let vx = vx * inv_dt;
-            s.vx_m_s += vx;
-            s.momentum_x += mass[i] * vx;
+        let [m_v2, m_z, vx, m_vx] = lane_sums(x1, z1, z0, &self.mass[..n]);
+        let inv_dt = 1.0 / self.dt;
+        DiscSums {
+            kinetic: 0.5 * (inv_dt * inv_dt) * m_v2,
+            gravitational: self.model.gravity_m_s2 * m_z,
+            vx_m_s: inv_dt * vx,
+            momentum_x: inv_dt * m_vx,
         }
-        s
     }
 
     /// [`Simulation::check`] of the sums `sums` of the discs as they are now: velocities
@@ -330,6 +320,45 @@ impl Simulation {
     }
 }
 
+/// Lanes of [`lane_sums`].
+const SUM_LANES: usize = 4;
+
+/// The sums over the discs of `m (vx^2 + vz^2)`, `m z`, `vx` and `m vx` (velocities `vx`,
+/// `vz` as stored, m a step; heights `z`, m; masses `m`, `<m>`), each in [`SUM_LANES`]
+/// running sums from `0.0` (disc `i` into lane `i % 4`, in disc order), the lanes then added
+/// as `(l0 + l1) + (l2 + l3)`; over the shortest slice's length.
+fn lane_sums(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
+    const L: usize = SUM_LANES;
+    let n = vx.len().min(vz.len()).min(z.len()).min(mass.len());
+    let (vx, vz, z, mass) = (
+        vx[..n].chunks_exact(L),
+        vz[..n].chunks_exact(L),
+        z[..n].chunks_exact(L),
+        mass[..n].chunks_exact(L),
+    );
+    let rest = [
+        vx.remainder(),
+        vz.remainder(),
+        z.remainder(),
+        mass.remainder(),
+    ];
+    let mut lanes = [[0.0; L]; 4];
+    let mut add = |[vx, vz, z, m]: [&[f64]; 4]| {
+        let [m_v2, m_z, v, m_v] = &mut lanes;
+        for l in 0..m.len().min(L) {
+            m_v2[l] += m[l] * (vx[l] * vx[l] + vz[l] * vz[l]);
+            m_z[l] += m[l] * z[l];
+            v[l] += vx[l];
+            m_v[l] += m[l] * vx[l];
+        }
+    };
+    for (((vx, vz), z), m) in vx.zip(vz).zip(z).zip(mass) {
+        add([vx, vz, z, m]);
+    }
+    add(rest);
+    lanes.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
+}
+
 /// Sums over the discs ([`Simulation::disc_sums`]).
 pub(crate) struct DiscSums {
     /// Kinetic energy (`<m> m^2/s^2`), [`Simulation::kinetic_energy`].
@@ -344,31 +373,83 @@ pub(crate) struct DiscSums {
 
 #[cfg(test)]
 mod tests {
-    /// The one pass's sums have the bits of the separate sums it replaced (each a loop in disc
-    /// order, written out here), on a shaken polydisperse bed (every disc moving, masses of one
-    /// bed's spread).
-    #[test]
-    fn disc_sums_have_the_bits_of_the_separate_sums() {
+    use crate::Simulation;
+
+    /// A shaken polydisperse bed: every disc moving, masses of one bed's spread.
+    fn shaken() -> Simulation {
         let mut sim = crate::sim::settled_paper_bed();
         sim.advance(2 * sim.steps_per_cycle() + 7).expect("shake");
-        let s = sim.disc_sums();
-        let (inv_dt, inv_dt2) = (1.0 / sim.dt, 1.0 / (sim.dt * sim.dt));
-        let (mut kinetic, mut vx_sum, mut px) = (0.0, 0.0, 0.0);
-        for i in 0..sim.n() {
-            let (vx, vz) = (sim.xs.r[1][i], sim.zs.r[1][i]);
-            kinetic += 0.5 * sim.mass[i] * (vx * vx + vz * vz) * inv_dt2;
-            let vx = vx * inv_dt;
-            vx_sum += vx;
-            px += sim.mass[i] * vx;
+        sim
+    }
+
+    /// The sums have the bits of the lanes written out: disc `i` added into lane `i % 4` in
+    /// disc order, the lanes folded as `(l0 + l1) + (l2 + l3)`, then the constants; for the
+    /// whole bed (200 discs, 50 to a lane) and for its first 7 to 199 discs (partial last
+    /// chunks of 1, 2 and 3 among them).
+    #[test]
+    fn disc_sums_are_the_lane_sums_written_out() {
+        let sim = shaken();
+        for n in [sim.n(), 199, 150, 101, 64, 33, 7] {
+            let (vx, vz, z, m) = (&sim.xs.r[1], &sim.zs.r[1], &sim.zs.r[0], &sim.mass);
+            let mut lanes = [[0.0f64; 4]; 4];
+            for i in 0..n {
+                let l = i % 4;
+                lanes[0][l] += m[i] * (vx[i] * vx[i] + vz[i] * vz[i]);
+                lanes[1][l] += m[i] * z[i];
+                lanes[2][l] += vx[i];
+                lanes[3][l] += m[i] * vx[i];
+            }
+            let fold = lanes.map(|a| (a[0] + a[1]) + (a[2] + a[3]));
+            let got = super::lane_sums(&vx[..n], &vz[..n], &z[..n], &m[..n]);
+            assert_eq!(got.map(f64::to_bits), fold.map(f64::to_bits), "n = {n}");
         }
-        let g = sim.model.gravity_m_s2;
-        let gravitational: f64 = (sim.mass.iter().zip(&sim.zs.r[0]))
-            .map(|(m, z)| m * g * z)
-            .sum();
-        assert!(kinetic > 0.0 && px != 0.0);
-        assert_eq!(s.kinetic.to_bits(), kinetic.to_bits());
-        assert_eq!(s.gravitational.to_bits(), gravitational.to_bits());
-        assert_eq!(s.vx_m_s.to_bits(), vx_sum.to_bits());
-        assert_eq!(s.momentum_x.to_bits(), px.to_bits());
+        let s = sim.disc_sums();
+        let raw = super::lane_sums(&sim.xs.r[1], &sim.zs.r[1], &sim.zs.r[0], &sim.mass);
+        let inv_dt = 1.0 / sim.dt;
+        assert_eq!(
+            s.kinetic.to_bits(),
+            (0.5 * (inv_dt * inv_dt) * raw[0]).to_bits()
+        );
+        assert_eq!(
+            s.gravitational.to_bits(),
+            (sim.model.gravity_m_s2 * raw[1]).to_bits()
+        );
+        assert_eq!(s.vx_m_s.to_bits(), (inv_dt * raw[2]).to_bits());
+        assert_eq!(s.momentum_x.to_bits(), (inv_dt * raw[3]).to_bits());
+    }
+
+    /// The sums agree with one running sum of each term in disc order, with the constants in
+    /// every term (the sums before the lanes), to 1e-13 of the sum of the terms' magnitudes:
+    /// each sum of 200 terms rounds at most 2e2 * 2^-53 = 2e-14 of it, either way.
+    #[test]
+    fn disc_sums_agree_with_the_sums_in_disc_order() {
+        let sim = shaken();
+        let s = sim.disc_sums();
+        let (inv_dt, g) = (1.0 / sim.dt, sim.model.gravity_m_s2);
+        let mut reference = [(0.0f64, 0.0f64); 4];
+        for i in 0..sim.n() {
+            let (vx, vz, m) = (
+                sim.xs.r[1][i] * inv_dt,
+                sim.zs.r[1][i] * inv_dt,
+                sim.mass[i],
+            );
+            let terms = [
+                0.5 * m * (vx * vx + vz * vz),
+                m * g * sim.zs.r[0][i],
+                vx,
+                m * vx,
+            ];
+            for (r, t) in reference.iter_mut().zip(terms) {
+                *r = (r.0 + t, r.1 + t.abs());
+            }
+        }
+        let got = [s.kinetic, s.gravitational, s.vx_m_s, s.momentum_x];
+        for (k, (g, (want, scale))) in got.iter().zip(reference).enumerate() {
+            assert!(scale > 0.0, "sum {k} has no terms");
+            assert!(
+                (g - want).abs() <= 1e-13 * scale,
+                "sum {k}: {g:e} against {want:e}"
+            );
+        }
     }
 }
