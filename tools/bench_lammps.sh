@@ -8,11 +8,11 @@
 # pair gran/hooke) runs it in the belt frame from tools/lammps/*.in; see scene.in for the unit
 # mapping. The script settles one LAMMPS packing per N (not timed), then takes K rounds, each
 # a pair at N = 200 and then one at N = 20000, a pair being a timed LAMMPS shaking run,
-# `beltsim bench` (the kernel, Gear 6, the median of its repetitions) and full `beltsim
-# run-one`s (settling, 45 + 45 cycles, the default sampling and output; as many as fit in
-# about 3 s, at least one, their median: see time_run_one). Both codes shake 10 cycles before
-# they are timed, as `beltsim bench` does (the transient's first cycles are cheaper than the
-# steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the
+# `beltsim bench` (the kernel, Gear 6, on this scene: its rigid-belt cases; the median of its
+# repetitions) and full `beltsim run-one`s (settling, 45 + 45 cycles, the default sampling and
+# output; as many as fit in about 3 s, at least one, their median: see time_run_one). Both
+# codes shake 10 cycles before they are timed, as `beltsim bench` does (the transient's first
+# cycles are cheaper than the steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the
 # medians of the pairs' own ratios (of runs minutes apart, not the whole sitting), and a
 # physics check at N = 200 (V_x and the mean height above the belt in both codes), and exits
 # non-zero where they differ by more than PHYSICS_TOL (default 0.15, relative). Every
@@ -152,11 +152,12 @@ time_lammps() {
         die "no Loop time line in the LAMMPS output"
 }
 
-# time_kernel N: beltsim bench's particle_steps_per_s for paper-nN-gear6.
+# time_kernel N: beltsim bench's particle_steps_per_s for rigid-belt-nN-gear6, the paper's
+# scene with the belt infinitely heavy, as LAMMPS's wall and the run-ones here have it.
 time_kernel() {
     local n=$1
-    pinned "$BELTSIM" bench --json "${BENCH_QUICK[@]}" --filter "paper-n$n-gear6" >"$WORK/bench.json" ||
-        die "beltsim bench failed"
+    pinned "$BELTSIM" bench --json "${BENCH_QUICK[@]}" --filter "rigid-belt-n$n-gear6" \
+        >"$WORK/bench.json" || die "beltsim bench failed"
     json "$WORK/bench.json" "j[0]['particle_steps_per_s']"
 }
 

@@ -8,11 +8,15 @@
 //! one simulation, the two ways of calling alternated along its trajectory
 //! (`measure_calls`); settling by each scheme against shaking in one process
 //! (`measure_settling`, `settle-*`), and whole runs settled by each (`measure_protocol`,
-//! `protocol-*`).
+//! `protocol-*`). The `rigid-belt-*` cases are the scene of the comparison with LAMMPS
+//! (`tools/bench_lammps.sh`): the paper's, with the belt's virtual disc infinitely heavy
+//! (`belt.wall_mass = "infinite"`, as LAMMPS's `fix wall/gran` is) where the paper's has the
+//! mean mass; they run in lock-step with the paper's cases.
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use beltsim_physics::model::WallMass;
 use beltsim_physics::{Model, Protocol, Run, Scheme, SettleScheme, Simulation, Stage, Vectors};
 use beltsim_stats::median;
 use serde::Serialize;
@@ -24,6 +28,8 @@ struct Case {
     width_d: f64,
     scheme: Scheme,
     shear: bool,
+    /// The belt's virtual disc's mass (the paper's scene: the mean mass).
+    wall_mass: WallMass,
     /// Force (shear, obstacle) loops on, for the comparison with the stripped variant.
     force: Option<(bool, bool)>,
     /// Force a vector width (default: the widest the CPU has).
@@ -39,6 +45,7 @@ pub struct Measurement {
     shear_loop: bool,
     obstacle_loop: bool,
     vectors: Vectors,
+    wall_mass: WallMass,
     particle_steps_per_s: f64,
     ns_per_particle_step: f64,
     steps_timed: u64,
@@ -63,6 +70,7 @@ impl Measurement {
             shear_loop: sim.variant().shear,
             obstacle_loop: sim.variant().obstacle,
             vectors: sim.vectors(),
+            wall_mass: sim.model().wall_mass,
             particle_steps_per_s: r,
             ns_per_particle_step: 1e9 / r,
             steps_timed,
@@ -89,6 +97,7 @@ fn paper_scene(n: usize, width_d: f64) -> (Model, Protocol) {
 
 fn setup(c: &Case, quick: bool) -> Result<Simulation> {
     let (mut m, mut p) = paper_scene(c.n, c.width_d);
+    m.wall_mass = c.wall_mass;
     if !c.shear {
         m.contact.damping_shear_per_s = 0.0;
     }
@@ -404,6 +413,7 @@ fn paper(name: &'static str, scheme: Scheme) -> Case {
         width_d: 20.0,
         scheme,
         shear: true,
+        wall_mass: Model::paper().wall_mass,
         force: None,
         vectors: None,
     }
@@ -443,6 +453,17 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
                 n: 20_000,
                 width_d: 2000.0,
                 ..paper("", Scheme::Gear6)
+            },
+            // The scene of the comparison with LAMMPS, in lock-step with the paper's.
+            Case {
+                wall_mass: WallMass::Infinite,
+                ..paper("rigid-belt-n200-gear6", Scheme::Gear6)
+            },
+            Case {
+                n: 20_000,
+                width_d: 2000.0,
+                wall_mass: WallMass::Infinite,
+                ..paper("rigid-belt-n20000-gear6", Scheme::Gear6)
             },
         ],
         vec![
@@ -549,6 +570,9 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     let ratio = |a: &str, b: &str| rate(a).zip(rate(b)).map(|(x, y)| x / y);
     if let Some(r) = ratio("paper-n200-gear6", "paper-n20000-gear6") {
         println!("per-particle cost N=20000 / N=200: {r:.3} (target <= 1.2)");
+    }
+    if let Some(r) = ratio("rigid-belt-n200-gear6", "rigid-belt-n20000-gear6") {
+        println!("per-particle cost N=20000 / N=200, rigid belt: {r:.3} (target <= 1.2)");
     }
     if let Some(r) = ratio("plain-no-obstacle-stripped", "plain-no-obstacle-full-loop") {
         println!("plain scene, stripped / full obstacle loop speed: {r:.3}");

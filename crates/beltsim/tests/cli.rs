@@ -149,19 +149,25 @@ fn bad_scene_names_file_key_and_reason() {
     );
 }
 
+/// `beltsim bench --json`: the filter "n200-gear6" takes the paper's case and the rigid belt's
+/// (the scene of the comparison with LAMMPS), each with its fields and its belt's wall mass.
 #[test]
 fn bench_json_has_the_fields() {
     let o = beltsim()
-        .args(["bench", "--json", "--quick", "--filter", "paper-n200-gear6"])
+        .args(["bench", "--json", "--quick", "--filter", "n200-gear6"])
         .output()
         .expect("run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let a = v.as_array().expect("array");
-    assert_eq!(a.len(), 1);
-    assert_eq!(a[0]["n"], 200);
-    assert_eq!(a[0]["integrator"], "gear6");
-    assert!(a[0]["particle_steps_per_s"].as_f64().expect("rate") > 0.0);
+    let names: Vec<_> = a.iter().map(|m| m["name"].as_str().unwrap_or("")).collect();
+    assert_eq!(names, ["paper-n200-gear6", "rigid-belt-n200-gear6"]);
+    for (m, wall) in a.iter().zip(["mean", "infinite"]) {
+        assert_eq!(m["n"], 200);
+        assert_eq!(m["integrator"], "gear6");
+        assert_eq!(m["wall_mass"], wall);
+        assert!(m["particle_steps_per_s"].as_f64().expect("rate") > 0.0);
+    }
 }
 
 /// `beltsim convergence --quick`: the tables and plots are written, and the integration errors
