@@ -7,16 +7,17 @@
 # the belt as an infinitely heavy wall. LAMMPS (serial, one thread, velocity Verlet,
 # pair gran/hooke) runs it in the belt frame from tools/lammps/*.in; see scene.in for the unit
 # mapping. The script settles one LAMMPS packing per N (not timed), then takes K rounds, each
-# a pair at N = 200 and then one at N = 20000, a pair being a timed LAMMPS shaking run,
+# a pair at N = 200 and then one at N = 20000, a pair being a timed LAMMPS shaking run, then
 # `beltsim bench` (the kernel, Gear 6, on this scene: its rigid-belt cases; the median of its
-# repetitions) and full `beltsim run-one`s (settling, 45 + 45 cycles, the default sampling and
-# output; as many as fit in about 3 s, at least one, their median: see time_run_one). Both
-# codes shake 10 cycles before they are timed, as `beltsim bench` does (the transient's first
-# cycles are cheaper than the steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the
-# medians of the pairs' own ratios (of runs minutes apart, not the whole sitting), and a
-# physics check at N = 200 (V_x and the mean height above the belt in both codes), and exits
-# non-zero where they differ by more than PHYSICS_TOL (default 0.15, relative). Every
-# measurement is pinned to CPU 0 when taskset exists.
+# repetitions) and a full `beltsim run-one` (settling, 45 + 45 cycles, the default sampling
+# and output) in turn, as many times as fit in about 3 s of run-ones (at least once), and the
+# medians of each: see measure_pair. Both codes shake 10 cycles before they are timed, as
+# `beltsim bench` does (the transient's first cycles are cheaper than the steady state; see
+# WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
+# own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
+# (V_x and the mean height above the belt in both codes), and exits non-zero where they differ
+# by more than PHYSICS_TOL (default 0.15, relative). Every measurement is pinned to CPU 0 when
+# taskset exists.
 #
 # Usage: tools/bench_lammps.sh [--pairs K] [--quick]
 #   --pairs K  rounds, each a measurement pair at each N (default 3)
@@ -25,7 +26,7 @@
 #   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
 #   LAMMPS binary; PHYSICS_TOL=0.15 the physics check's tolerance.
 # Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
-# Takes about 12 minutes with the default 3 pairs on one idle core (most of it the three
+# Takes about 13 minutes with the default 3 pairs on one idle core (most of it the three
 # N = 20000 run-ones of 1 to 2 minutes each), plus the build.
 
 set -euo pipefail
@@ -161,39 +162,30 @@ time_kernel() {
     json "$WORK/bench.json" "j[0]['particle_steps_per_s']"
 }
 
-# time_run_one N: particle-steps/s of whole `beltsim run-one`s (settling included) over the
-# process's wall time, and how many: run-ones are repeated until RUN_REPEAT_S seconds of them
-# have passed (at least one) and the median is taken, as `beltsim bench` takes the median of its
-# repetitions (a run-one at N = 200 lasts half a second, and one of a few hundred ms more, a
-# sync behind the machine's other writes say, was a third of its rate; at N = 20000 one lasts a
-# minute or two). The last run stays in $WORK/run-N. The shell pins itself (the process inherits
-# it) and reads its own clock, so that the timed span holds the process alone: a `taskset` and
-# a `date` process in it were 2-4 ms, up to 0.7% of a run at N = 200. Before each run the
-# disk's pending writes are flushed (`sync`, not timed), so that the run's own syncs do not
-# wait behind the script's earlier ones.
+# time_run_one N: particle-steps/s of one whole `beltsim run-one` (settling included) over the
+# process's wall time, and that time (s). The run stays in $WORK/run-N. The shell pins itself
+# (the process inherits it) and reads its own clock, so that the timed span holds the process
+# alone: a `taskset` and a `date` process in it were 2-4 ms, up to 0.7% of a run at N = 200.
+# Before the run the disk's pending writes are flushed (`sync`, not timed), so that the run's
+# own syncs do not wait behind the script's earlier ones (a run-one right after 40 MB of other
+# writes spent 23-45 ms outside its steps, against 16-19 ms after a sync).
 time_run_one() {
-    local n=$1 t0 t1 steps spent=0 rates=()
+    local n=$1 t0 t1 steps
     if command -v taskset >/dev/null; then
         taskset -p -c 0 "$BASHPID" >/dev/null || die "taskset -p failed"
     fi
-    while :; do
-        rm -rf "$WORK/run-$n"
-        sync
-        t0=$EPOCHREALTIME
-        OMP_NUM_THREADS=1 "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
-            --set particles.count="$n" --set box.width_d=$((n / 10)) \
-            --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null ||
-            die "beltsim run-one failed"
-        t1=$EPOCHREALTIME
-        # The clock's decimal separator is the locale's.
-        t0=${t0/,/.} t1=${t1/,/.}
-        steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
-        rates+=("$(awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" \
-            'BEGIN { print n * s / (b - a) }')")
-        spent=$(awk -v s="$spent" -v a="$t0" -v b="$t1" 'BEGIN { print s + b - a }')
-        awk -v s="$spent" -v m="$RUN_REPEAT_S" 'BEGIN { exit !(s < m) }' || break
-    done
-    echo "$(printf '%s\n' "${rates[@]}" | median) ${#rates[@]}"
+    rm -rf "$WORK/run-$n"
+    sync
+    t0=$EPOCHREALTIME
+    OMP_NUM_THREADS=1 "$BELTSIM" run-one "$SCENE" --quiet --out "$WORK/run-$n" \
+        --set particles.count="$n" --set box.width_d=$((n / 10)) \
+        --set belt.wall_mass=infinite "${RUN_SETS[@]}" >/dev/null ||
+        die "beltsim run-one failed"
+    t1=$EPOCHREALTIME
+    # The clock's decimal separator is the locale's.
+    t0=${t0/,/.} t1=${t1/,/.}
+    steps=$(json "$WORK/run-$n/result.json" "j['diagnostics']['steps']")
+    awk -v n="$n" -v s="$steps" -v a="$t0" -v b="$t1" 'BEGIN { print n * s / (b - a), b - a }'
 }
 
 # physics_check: LAMMPS's V_x and mean height above the belt over a 45 + 45 cycle run at
@@ -208,17 +200,30 @@ physics_check() {
         "$WORK/run-200/profiles.csv")
 }
 
-# measure_pair N K: pair K at N discs, a LAMMPS run, the kernel and a run-one one after the
-# other; appends the rates to LIST_LAMMPS/KERNEL/RUN[N].
+# measure_pair N K: pair K at N discs: a LAMMPS run, then the kernel and a run-one in turn,
+# repeated until RUN_REPEAT_S seconds of run-ones have passed (at least one of each; at N = 200
+# about six of each, at N = 20000, where a run-one lasts a minute or two, one), and the medians
+# of the pair's kernels and of its run-ones taken, as `beltsim bench` takes the median of its
+# repetitions. Taken in turn, the two are measured in the same seconds: the machine's slow
+# spells last seconds to minutes, and a single run-one at N = 200 lasts half a second (in
+# sitting AG, with one kernel and one run-one a pair, three run-ones were 0.67x, 0.97x and
+# 0.86x their pair's kernel). Appends the medians to LIST_LAMMPS/KERNEL/RUN[N].
 measure_pair() {
-    local n=$1 k=$2 l b e reps
+    local n=$1 k=$2 l b e run rate secs spent=0 kernels=() runs=()
     l=$(time_lammps "$n")
-    b=$(time_kernel "$n")
-    e=$(time_run_one "$n")
-    read -r e reps <<<"$e"
+    while :; do
+        b=$(time_kernel "$n")
+        run=$(time_run_one "$n")
+        read -r rate secs <<<"$run"
+        kernels+=("$b") runs+=("$rate")
+        spent=$(awk -v s="$spent" -v t="$secs" 'BEGIN { print s + t }')
+        awk -v s="$spent" -v m="$RUN_REPEAT_S" 'BEGIN { exit !(s < m) }' || break
+    done
+    b=$(printf '%s\n' "${kernels[@]}" | median)
+    e=$(printf '%s\n' "${runs[@]}" | median)
     printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g' \
         "$n" "$k" "$l" "$b" "$e" >&2
-    printf ' (median of %d)\n' "$reps" >&2
+    printf ' (medians of %d in turn)\n' "${#runs[@]}" >&2
     LIST_LAMMPS[$n]+=" $l" LIST_KERNEL[$n]+=" $b" LIST_RUN[$n]+=" $e"
 }
 
