@@ -199,10 +199,9 @@ impl VerletList {
     /// own skin (`neighbors/moves.rs`): the step loop asks where a disc has moved by its skin,
     /// and rebuilds only where the answer is no. `fixed`, the skin of a fixed obstacle whose
     /// nearby discs the list holds ([`ListGeometry::obstacle_skin`]), counts the obstacle's
-    /// move, none, among them. False
-    /// where a move is not finite, or the list has no reference or skin for each disc.
-    /// `vectors` picks the loop (the explicit AVX2 loop at AVX2 and AVX-512 where the CPU runs
-    /// them): every width gives the same answer.
+    /// move, none, among them. False where a move is not finite, or the list has no reference
+    /// or skin for each disc. `vectors` picks the loop (the explicit AVX2 loop at AVX2 and
+    /// AVX-512 where the CPU runs them): every width gives the same answer.
     #[inline(always)]
     pub fn holds_after_moves(
         &self,
