@@ -569,7 +569,7 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
     };
     let ratio = |a: &str, b: &str| rate(a).zip(rate(b)).map(|(x, y)| x / y);
     if let Some(r) = ratio("paper-n200-gear6", "paper-n20000-gear6") {
-        println!("per-particle cost N=20000 / N=200: {r:.3} (target <= 1.2)");
+        println!("per-particle cost N=20000 / N=200, the paper's belt: {r:.3} (target <= 1.2)");
     }
     if let Some(r) = ratio("rigid-belt-n200-gear6", "rigid-belt-n20000-gear6") {
         println!("per-particle cost N=20000 / N=200, rigid belt: {r:.3} (target <= 1.2)");
