@@ -202,7 +202,7 @@ physics_check() {
 
 # measure_pair N K: pair K at N discs: a LAMMPS run, then the kernel and a run-one in turn,
 # repeated until RUN_REPEAT_S seconds of run-ones have passed (at least one of each; at N = 200
-# about six of each, at N = 20000, where a run-one lasts a minute or two, one), and the medians
+# four to six of each, at N = 20000, where a run-one lasts a minute or two, one), and the medians
 # of the pair's kernels and of its run-ones taken, as `beltsim bench` takes the median of its
 # repetitions. Taken in turn, the two are measured in the same seconds: the machine's slow
 # spells last seconds to minutes, and a single run-one at N = 200 lasts half a second (in
