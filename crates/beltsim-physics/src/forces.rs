@@ -22,6 +22,23 @@ use crate::vectors::Vectors;
 /// `wide`): each of their vectors stores 4 or 8 indices, whatever it keeps.
 pub const WIDE_EXTRA: usize = 8;
 
+/// The widths of [`evaluate`]'s explicit loops: the belt loop's and the pair loop's (see
+/// [`Vectors::pair_width`]). Each runs only where the CPU runs its width.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Widths {
+    /// The belt loop's width.
+    pub belt: Vectors,
+    /// The pair loop's width.
+    pub pairs: Vectors,
+}
+
+impl Widths {
+    /// Both loops at `v`.
+    pub fn both(v: Vectors) -> Widths {
+        Widths { belt: v, pairs: v }
+    }
+}
+
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]
 pub struct ForceParams {
@@ -332,10 +349,10 @@ pub(crate) fn pair_contact<const SHEAR: bool>(
 /// `SHEAR = false` leaves out every tangential term (a scene with `gamma_s = 0`),
 /// `OBSTACLE = false` the obstacle loop; the variants are chosen once at setup.
 ///
-/// `wide`, a width and scratch of at least `pair_i.len() + WIDE_EXTRA` entries, selects the
-/// pair and belt loops in explicit vectors of that width (AVX2 or AVX-512F; the same bits as the
-/// scalar loops); they are taken only on x86-64, and only where the CPU runs that width
-/// (otherwise, and for [`Vectors::Baseline`], the scalar loops run).
+/// `wide`, widths and scratch of at least `pair_i.len() + WIDE_EXTRA` entries, selects the
+/// belt loop and the pair loop in explicit vectors of their widths (AVX2 or AVX-512F; the same
+/// bits as the scalar loops); they are taken only on x86-64, and each only where the CPU runs
+/// its width (otherwise, and for [`Vectors::Baseline`], the scalar loop runs).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
@@ -349,7 +366,7 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     pair_sum: &[f64],
     pair_meff: &[f64],
     near_obstacle: &[u32],
-    wide: Option<(Vectors, &mut [u32])>,
+    wide: Option<(Widths, &mut [u32])>,
     fx: &mut [f64],
     fz: &mut [f64],
 ) -> Tally {
@@ -362,7 +379,15 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
 
     // The explicit loops' width and scratch, where they run.
     #[cfg(target_arch = "x86_64")]
-    let wide = wide.filter(|(v, c)| c.len() >= pair_i.len() + WIDE_EXTRA && v.runs());
+    let wide = wide.filter(|(_, c)| c.len() >= pair_i.len() + WIDE_EXTRA);
+    #[cfg(target_arch = "x86_64")]
+    let (belt_wide, wide) = match wide {
+        Some((w, c)) => (
+            Some(w.belt).filter(|v| v.runs()),
+            Some((w.pairs, c)).filter(|(v, _)| v.runs()),
+        ),
+        None => (None, None),
+    };
     #[cfg(not(target_arch = "x86_64"))]
     let _ = wide;
 
@@ -371,14 +396,14 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let belt_discs = (radius, z, vx, vz, inv_diameter, meff_belt);
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
-    let belt_in_vectors = match wide {
+    let belt_in_vectors = match belt_wide {
         // SAFETY: the CPU runs AVX-512F and POPCNT (`Vectors::runs`, above).
-        Some((Vectors::Avx512, _)) => unsafe {
+        Some(Vectors::Avx512) => unsafe {
             avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
         },
         // SAFETY: the CPU runs AVX2 (`Vectors::runs`, above).
-        Some((Vectors::Avx2, _)) => unsafe {
+        Some(Vectors::Avx2) => unsafe {
             avx2::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
         },

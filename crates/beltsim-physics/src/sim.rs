@@ -8,7 +8,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Abort, AbortKind, Phase, SetupError};
-use crate::forces::{self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally};
+use crate::forces::{
+    self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally, Widths,
+};
 use crate::integrator::Axis;
 use crate::model::{effective_mass, Model, Protocol, Scheme};
 use crate::neighbors::{ListGeometry, VerletList};
@@ -118,6 +120,8 @@ pub struct Simulation {
     window_overlap: f64,
     /// Vector width of the step loop (the widest the CPU has; see `sim/step.rs`).
     vectors: Vectors,
+    /// Width of the force loop's explicit pair loop (`vectors`' [`Vectors::pair_width`]).
+    pair_vectors: Vectors,
 }
 
 /// Re-sort discs into cell order every this many list builds (large systems only).
@@ -216,6 +220,7 @@ impl Simulation {
             max_overlap: 0.0,
             window_overlap: 0.0,
             vectors: Vectors::detect(),
+            pair_vectors: Vectors::detect().pair_width(),
             stability,
             variant,
             scheme: variant.scheme,
@@ -490,7 +495,11 @@ impl Simulation {
     #[inline(always)]
     fn forces<const SHEAR: bool, const OBSTACLE: bool>(&mut self) -> Tally {
         let belt = self.belt_at((self.step + 1) as f64 * self.dt);
-        let wide = Some((self.vectors, &mut self.list.touching[..]));
+        let widths = Widths {
+            belt: self.vectors,
+            pairs: self.pair_vectors,
+        };
+        let wide = Some((widths, &mut self.list.touching[..]));
         forces::evaluate::<SHEAR, OBSTACLE>(
             &self.force_params,
             belt,

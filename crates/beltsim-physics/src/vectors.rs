@@ -38,6 +38,20 @@ impl Vectors {
         self <= Vectors::detect()
     }
 
+    /// The width of the force loop's explicit pair loop in the step loop built for this width:
+    /// this width, except AVX-512 on an AMD CPU, which takes the AVX2 pair loop. That loop loads
+    /// a pair's values with scalar loads, where the AVX-512 one gathers eight at a time, and on
+    /// an AMD EPYC of the Zen 5 family the AVX-512 pair loop took 1.5x the AVX2 one's time (on
+    /// Intel's Sapphire Rapids the gathers were the faster; docs/BENCHMARK.md). Both give the
+    /// same bits, so the choice changes the speed alone.
+    pub fn pair_width(self) -> Vectors {
+        if self == Vectors::Avx512 && amd() {
+            Vectors::Avx2
+        } else {
+            self
+        }
+    }
+
     /// Every width this CPU runs, narrowest first.
     pub fn available() -> Vec<Vectors> {
         [Vectors::Baseline, Vectors::Avx2, Vectors::Avx512]
@@ -45,4 +59,16 @@ impl Vectors {
             .filter(|v| v.runs())
             .collect()
     }
+}
+
+/// Whether the CPU is AMD's (its CPUID vendor string is "AuthenticAMD").
+fn amd() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let id = std::arch::x86_64::__cpuid(0);
+        let vendor = [id.ebx, id.edx, id.ecx].map(u32::to_le_bytes);
+        vendor.concat() == b"AuthenticAMD"
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }

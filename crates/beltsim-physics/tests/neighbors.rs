@@ -1,7 +1,7 @@
 //! The Verlet list finds every contact that a brute-force O(N^2) search finds, across the
 //! periodic boundary, and the forces of the list equal the brute-force forces.
 
-use beltsim_physics::forces::{self, BeltState, DiscView, ForceParams, Kinematics};
+use beltsim_physics::forces::{self, BeltState, DiscView, ForceParams, Kinematics, Widths};
 use beltsim_physics::math::min_image;
 use beltsim_physics::neighbors::{ListGeometry, VerletList};
 use beltsim_physics::rng::Rng;
@@ -31,6 +31,16 @@ fn random_config(seed: u64, n: usize, width_d: f64, height_d: f64) -> Config {
 }
 
 /// The bits of each value, to compare results exactly.
+/// Every width the CPU runs for the belt loop, each with every pair loop width up to it.
+fn every_widths() -> Vec<Widths> {
+    let widths = Vectors::available();
+    let pairs_up_to = |belt: Vectors| widths.iter().filter(move |&&p| p <= belt);
+    let all = widths
+        .iter()
+        .flat_map(|&belt| pairs_up_to(belt).map(move |&pairs| Widths { belt, pairs }));
+    all.collect()
+}
+
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|f| f.to_bits()).collect()
 }
@@ -181,7 +191,7 @@ fn forces_from_the_list_equal_brute_force() {
         vz_dt: -1e-7,
     };
     let from_list =
-        |pairs: usize, wide: Option<(Vectors, &mut [u32])>, fx: &mut [f64], fz: &mut [f64]| {
+        |pairs: usize, wide: Option<(Widths, &mut [u32])>, fx: &mut [f64], fz: &mut [f64]| {
             forces::evaluate::<true, false>(
                 &p,
                 belt,
@@ -201,20 +211,21 @@ fn forces_from_the_list_equal_brute_force() {
     let listed = list.pair_i.len();
     let (mut fx, mut fz) = (vec![0.0; n], vec![0.0; n]);
     let t_list = from_list(listed, None, &mut fx, &mut fz);
-    // The pair and belt loops in explicit vectors, at each width the CPU has, give the scalar
-    // loops' bits; the first pairs of the list alone too, so that every remainder of a whole
-    // vector is left over, of the listed and of the touching pairs.
+    // The pair and belt loops in explicit vectors, at each width the CPU has and each pair
+    // loop width up to it, give the scalar loops' bits; the first pairs of the list alone too,
+    // so that every remainder of a whole vector is left over, of the listed and of the
+    // touching pairs.
     for pairs in (listed - 8..=listed).rev() {
         let (mut sx, mut sz) = (vec![0.0; n], vec![0.0; n]);
         let t_scalar = from_list(pairs, None, &mut sx, &mut sz);
-        for v in Vectors::available() {
+        for w in every_widths() {
             let mut scratch = vec![0u32; pairs + forces::WIDE_EXTRA];
             let (mut wx, mut wz) = (vec![0.0; n], vec![0.0; n]);
-            let t_wide = from_list(pairs, Some((v, &mut scratch)), &mut wx, &mut wz);
-            assert_eq!(t_wide, t_scalar, "{v:?}, {pairs} pairs");
+            let t_wide = from_list(pairs, Some((w, &mut scratch)), &mut wx, &mut wz);
+            assert_eq!(t_wide, t_scalar, "{w:?}, {pairs} pairs");
             assert!(
                 bits(&wx) == bits(&sx) && bits(&wz) == bits(&sz),
-                "{v:?}, {pairs} pairs"
+                "{w:?}, {pairs} pairs"
             );
         }
     }

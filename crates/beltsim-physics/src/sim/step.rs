@@ -35,10 +35,24 @@ impl Simulation {
         self.vectors
     }
 
-    /// Run the step loop built for `v` (benchmarks and tests: the widths side by side); a width
-    /// the CPU does not run falls back to the widest it does.
+    /// The width of the force loop's explicit pair loop ([`Vectors::pair_width`] of
+    /// [`Self::vectors`], unless forced).
+    pub fn pair_vectors(&self) -> Vectors {
+        self.pair_vectors
+    }
+
+    /// Run the step loop built for `v` (benchmarks and tests: the widths side by side), with
+    /// its pair loop ([`Vectors::pair_width`]); a width the CPU does not run falls back to the
+    /// widest it does.
     pub fn force_vectors(&mut self, v: Vectors) {
         self.vectors = v.min(Vectors::detect());
+        self.pair_vectors = self.vectors.pair_width();
+    }
+
+    /// Run the force loop's pair loop at width `v` (benchmarks and tests: the pair loops side by
+    /// side), at most the step loop's width ([`Self::force_vectors`] resets it).
+    pub fn force_pair_vectors(&mut self, v: Vectors) {
+        self.pair_vectors = v.min(self.vectors);
     }
 
     /// Advance by `steps` steps with the variant chosen at setup, integrating with the scheme of
