@@ -34,6 +34,8 @@ struct Case {
     force: Option<(bool, bool)>,
     /// Force a vector width (default: the widest the CPU has).
     vectors: Option<Vectors>,
+    /// Force the pair loop's width (default: the step loop's width's, `Vectors::pair_width`).
+    pairs: Option<Vectors>,
 }
 
 /// One measured case.
@@ -45,6 +47,7 @@ pub struct Measurement {
     shear_loop: bool,
     obstacle_loop: bool,
     vectors: Vectors,
+    pair_vectors: Vectors,
     wall_mass: WallMass,
     particle_steps_per_s: f64,
     ns_per_particle_step: f64,
@@ -70,6 +73,7 @@ impl Measurement {
             shear_loop: sim.variant().shear,
             obstacle_loop: sim.variant().obstacle,
             vectors: sim.vectors(),
+            pair_vectors: sim.pair_vectors(),
             wall_mass: sim.model().wall_mass,
             particle_steps_per_s: r,
             ns_per_particle_step: 1e9 / r,
@@ -116,6 +120,9 @@ fn setup(c: &Case, quick: bool) -> Result<Simulation> {
     }
     if let Some(v) = c.vectors {
         sim.force_vectors(v);
+    }
+    if let Some(v) = c.pairs {
+        sim.force_pair_vectors(v);
     }
     Ok(sim)
 }
@@ -416,6 +423,7 @@ fn paper(name: &'static str, scheme: Scheme) -> Case {
         wall_mass: Model::paper().wall_mass,
         force: None,
         vectors: None,
+        pairs: None,
     }
 }
 
@@ -444,6 +452,21 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
                 Scheme::Gear6,
             )
         })
+        .collect();
+    // At the AVX-512 width, its own pair loop (gathers) against the AVX2 one (scalar loads),
+    // at both sizes: `Vectors::pair_width` takes one of them by the CPU's vendor.
+    let pair_loops: Vec<Case> = [200, 20_000]
+        .into_iter()
+        .flat_map(|n| {
+            [Vectors::Avx512, Vectors::Avx2].map(|v| Case {
+                n,
+                width_d: n as f64 / 10.0,
+                vectors: Some(Vectors::Avx512),
+                pairs: Some(v),
+                ..paper(pair_case(v, n), Scheme::Gear6)
+            })
+        })
+        .filter(|_| Vectors::Avx512.runs())
         .collect();
     let groups: Vec<Vec<Case>> = vec![
         vec![
@@ -480,6 +503,7 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
             },
         ],
         widths,
+        pair_loops,
         vec![
             Case {
                 shear: false,
@@ -612,5 +636,26 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
             println!("{wide} / baseline (SSE2) speed: {r:.3}");
         }
     }
+    for n in [200, 20_000] {
+        let (own, avx2) = (pair_case(Vectors::Avx512, n), pair_case(Vectors::Avx2, n));
+        if let Some(r) = ratio(avx2, own) {
+            println!(
+                "N = {n}, AVX-512 step loop: the AVX2 pair loop / the AVX-512 one speed: {r:.3} \
+                 (this CPU takes {:?}'s)",
+                Vectors::Avx512.pair_width()
+            );
+        }
+    }
     Ok(())
+}
+
+/// The name of the case of the pair loop of width `v` (AVX-512 or AVX2) in the AVX-512 step
+/// loop at N = `n` (200 or 20000).
+fn pair_case(v: Vectors, n: usize) -> &'static str {
+    match (v == Vectors::Avx512, n == 200) {
+        (true, true) => "pairs-avx512-n200",
+        (true, false) => "pairs-avx512-n20000",
+        (false, true) => "pairs-avx2-n200",
+        (false, false) => "pairs-avx2-n20000",
+    }
 }

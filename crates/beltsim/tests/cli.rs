@@ -167,6 +167,11 @@ fn bench_json_has_the_fields() {
         assert_eq!(m["integrator"], "gear6");
         assert_eq!(m["wall_mass"], wall);
         assert!(m["particle_steps_per_s"].as_f64().expect("rate") > 0.0);
+        // The pair loop's width is a width, and not wider than the step loop's.
+        let order = ["baseline", "avx2", "avx512"];
+        let rank = |key: &str| order.iter().position(|w| m[key] == *w);
+        let (step, pairs) = (rank("vectors").expect("vectors"), rank("pair_vectors"));
+        assert!(pairs.expect("pair_vectors") <= step, "{m}");
     }
 }
 
