@@ -7,7 +7,8 @@
 //!
 //! [`evaluate`] has a scalar pair loop and belt loop, compiled at every vector width of the step
 //! loop, and explicit AVX2 and AVX-512 versions of both (`avx2`, `avx512`), taken where the step
-//! loop runs at that width; they give the same bits.
+//! loop runs at that width (the pair loop at the width's [`Vectors::pair_width`]); they give the
+//! same bits.
 
 use crate::math::min_image;
 
