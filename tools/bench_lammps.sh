@@ -26,8 +26,8 @@
 #   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
 #   LAMMPS binary; PHYSICS_TOL=0.15 the physics check's tolerance.
 # Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
-# Takes about 13 minutes with the default 3 pairs on one idle core (most of it the three
-# N = 20000 run-ones of 1 to 2 minutes each), plus the build.
+# Takes 7 to 13 minutes with the default 3 pairs on one idle core (most of it the three
+# N = 20000 run-ones of half a minute to 2 minutes each), plus the build.
 
 set -euo pipefail
 
