@@ -33,13 +33,6 @@ pub struct Widths {
     pub pairs: Vectors,
 }
 
-impl Widths {
-    /// Both loops at `v`.
-    pub fn both(v: Vectors) -> Widths {
-        Widths { belt: v, pairs: v }
-    }
-}
-
 /// Constants of the force evaluation, fixed at setup.
 #[derive(Clone, Copy, Debug)]
 pub struct ForceParams {

@@ -30,7 +30,6 @@ fn random_config(seed: u64, n: usize, width_d: f64, height_d: f64) -> Config {
     c
 }
 
-/// The bits of each value, to compare results exactly.
 /// Every width the CPU runs for the belt loop, each with every pair loop width up to it.
 fn every_widths() -> Vec<Widths> {
     let widths = Vectors::available();
@@ -41,6 +40,7 @@ fn every_widths() -> Vec<Widths> {
     all.collect()
 }
 
+/// The bits of each value, to compare results exactly.
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|f| f.to_bits()).collect()
 }
