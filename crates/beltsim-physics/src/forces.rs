@@ -371,16 +371,18 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     let meff_belt = &discs.meff_belt[..n];
     let (fx, fz) = (&mut fx[..n], &mut fz[..n]);
 
-    // The explicit loops' width and scratch, where they run.
-    #[cfg(target_arch = "x86_64")]
-    let wide = wide.filter(|(_, c)| c.len() >= pair_i.len() + WIDE_EXTRA);
+    // The explicit loops' widths (the pair loop's with its scratch), each where the CPU runs
+    // it (`Vectors::runs`, the CPU's features read once).
     #[cfg(target_arch = "x86_64")]
     let (belt_wide, wide) = match wide {
-        Some((w, c)) => (
-            Some(w.belt).filter(|v| v.runs()),
-            Some((w.pairs, c)).filter(|(v, _)| v.runs()),
-        ),
-        None => (None, None),
+        Some((w, c)) if c.len() >= pair_i.len() + WIDE_EXTRA => {
+            let top = Vectors::detect();
+            (
+                Some(w.belt).filter(|&v| v <= top),
+                Some((w.pairs, c)).filter(|&(v, _)| v <= top),
+            )
+        }
+        _ => (None, None),
     };
     #[cfg(not(target_arch = "x86_64"))]
     let _ = wide;
@@ -391,12 +393,12 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
     let belt_in_vectors = match belt_wide {
-        // SAFETY: the CPU runs AVX-512F and POPCNT (`Vectors::runs`, above).
+        // SAFETY: the CPU runs AVX-512F and POPCNT (at most `Vectors::detect`, above).
         Some(Vectors::Avx512) => unsafe {
             avx512::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
         },
-        // SAFETY: the CPU runs AVX2 (`Vectors::runs`, above).
+        // SAFETY: the CPU runs AVX2 (at most `Vectors::detect`, above).
         Some(Vectors::Avx2) => unsafe {
             avx2::belt::<SHEAR>(&mut t, p, belt, belt_discs, fx, fz);
             true
@@ -417,12 +419,12 @@ pub fn evaluate<const SHEAR: bool, const OBSTACLE: bool>(
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
     let scalar_pairs = match wide {
-        // SAFETY: the CPU runs AVX-512F and POPCNT (`Vectors::runs`, above).
+        // SAFETY: the CPU runs AVX-512F and POPCNT (at most `Vectors::detect`, above).
         Some((Vectors::Avx512, contacts)) => unsafe {
             avx512::pairs::<SHEAR>(&mut t, p, kin, inv_diameter, pair_arrays, contacts, fx, fz);
             0
         },
-        // SAFETY: the CPU runs AVX2 (`Vectors::runs`, above).
+        // SAFETY: the CPU runs AVX2 (at most `Vectors::detect`, above).
         Some((Vectors::Avx2, contacts)) => unsafe {
             avx2::pairs::<SHEAR>(&mut t, p, kin, inv_diameter, pair_arrays, contacts, fx, fz);
             0
