@@ -455,19 +455,22 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
         .collect();
     // At the AVX-512 width, its own pair loop (gathers) against the AVX2 one (scalar loads),
     // at both sizes: `Vectors::pair_width` takes one of them by the CPU's vendor.
-    let pair_loops: Vec<Case> = [200, 20_000]
-        .into_iter()
-        .flat_map(|n| {
-            [Vectors::Avx512, Vectors::Avx2].map(|v| Case {
-                n,
-                width_d: n as f64 / 10.0,
-                vectors: Some(Vectors::Avx512),
-                pairs: Some(v),
-                ..paper(pair_case(v, n), Scheme::Gear6)
+    let pair_loops: Vec<Case> = if Vectors::Avx512.runs() {
+        [200, 20_000]
+            .into_iter()
+            .flat_map(|n| {
+                [Vectors::Avx512, Vectors::Avx2].map(|v| Case {
+                    n,
+                    width_d: n as f64 / 10.0,
+                    vectors: Some(Vectors::Avx512),
+                    pairs: Some(v),
+                    ..paper(pair_case(v, n), Scheme::Gear6)
+                })
             })
-        })
-        .filter(|_| Vectors::Avx512.runs())
-        .collect();
+            .collect()
+    } else {
+        Vec::new()
+    };
     let groups: Vec<Vec<Case>> = vec![
         vec![
             paper("paper-n200-gear6", Scheme::Gear6),
@@ -641,8 +644,8 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
         if let Some(r) = ratio(avx2, own) {
             println!(
                 "N = {n}, AVX-512 step loop: the AVX2 pair loop / the AVX-512 one speed: {r:.3} \
-                 (this CPU takes {:?}'s)",
-                Vectors::Avx512.pair_width()
+                 (this CPU runs {})",
+                pair_case(Vectors::Avx512.pair_width(), n)
             );
         }
     }
