@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use beltsim_output::atomic::{write_atomic, Batch};
+use beltsim_output::atomic::Batch;
 use beltsim_output::progress::Bar;
 use beltsim_output::summary::{self, Summary};
 use beltsim_physics::{Event, Phase, Simulation};
@@ -127,7 +127,7 @@ pub fn run(
     };
     let json = serde_json::to_vec_pretty(&result).context("cannot serialise the result")?;
     // The CSV files in one batch (one sync of the folder), then result.json: its presence
-    // means the run is complete.
+    // means the run is complete, so it is renamed once the CSV files' renames are synced.
     let mut files = Batch::default();
     files.stage(
         &out_dir.join("profiles.csv"),
@@ -141,8 +141,7 @@ pub fn run(
     if let Some(t) = summary::snapshots_csv(&output) {
         files.stage(&out_dir.join("snapshots.csv"), &t?)?;
     }
-    files.commit()?;
-    write_atomic(&out_dir.join("result.json"), &json)?;
+    files.commit_then(&out_dir.join("result.json"), &json)?;
     println!(
         "V_x = {:.6} +- {:.6} m/s ({:.4} of 2 pi f A_x; {} samples, correlation time {:.3e} s{})",
         s.vx.mean_m_s,
