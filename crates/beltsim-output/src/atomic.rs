@@ -33,12 +33,12 @@ pub fn write_atomic_with(
 
 /// Files replaced together, each atomically as by [`write_atomic`], with one sync of their
 /// folder: [`Batch::stage`] writes a file's temporary, [`Batch::commit`] syncs every staged
-/// temporary to the disk, all at once (one thread each, so that the disk's waits overlap: on one
-/// core a run-one's five files took 2.1 ms to write so, against 3.4 ms one after another), then
-/// renames them over
-/// their targets, in the order staged, and syncs each folder once (a folder's sync was a fifth
-/// of the writing of a run's five files). A batch dropped without a commit, a stage that fails
-/// or a sync that fails removes the temporary files and leaves every target as it was.
+/// temporary to the disk at once (one thread each, so that the disk's waits overlap: on one
+/// core, writing and syncing a run-one's five files took 2.1 ms so against 3.4 ms one after
+/// another), then renames them over their targets, in the order staged, and syncs each folder
+/// once (a folder's sync was a fifth of the writing of a run's five files). A batch dropped
+/// without a commit, a stage that fails or a sync that fails removes the temporary files and
+/// leaves every target as it was.
 #[derive(Debug, Default)]
 pub struct Batch {
     staged: Vec<(tempfile::NamedTempFile, PathBuf)>,
