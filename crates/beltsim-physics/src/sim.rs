@@ -157,6 +157,7 @@ impl Simulation {
         let mass: Vec<f64> = diameter.iter().map(|&d| model.mass_of(d)).collect();
         let wall_mass = model.wall_disc_mass();
         let obstacle_mass = model.obstacle_mass();
+        let vectors = Vectors::detect();
         let mut xs = Axis::zeros(n);
         let mut zs = Axis::zeros(n);
         for (i, d) in discs.iter().enumerate() {
@@ -219,8 +220,8 @@ impl Simulation {
             last_tally: Tally::default(),
             max_overlap: 0.0,
             window_overlap: 0.0,
-            vectors: Vectors::detect(),
-            pair_vectors: Vectors::detect().pair_width(),
+            vectors,
+            pair_vectors: vectors.pair_width(),
             stability,
             variant,
             scheme: variant.scheme,
