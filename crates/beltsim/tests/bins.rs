@@ -14,7 +14,7 @@ use common::{beltsim_with as beltsim, ok};
 const WIDTH_D: f64 = 0.5;
 const BINS: usize = 60;
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::Scratch {
     common::tmp("bins", name)
 }
 
@@ -112,7 +112,6 @@ fn run_one_writes_the_centres_of_half_diameter_bins() {
     for (k, zk) in z.iter().enumerate() {
         assert!((zk - centre(k)).abs() < 1e-12, "bin {k}: z_d = {zk}");
     }
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -161,5 +160,4 @@ fn a_study_local_and_in_shares_reports_the_centres_of_its_bins() {
             && e.contains("bins of 0.5 <d> (output.bin_width_d)"),
         "{e}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -42,11 +42,15 @@ fn study_file(dir: &Path) -> PathBuf {
     p
 }
 
-/// The undisturbed study, run once for the tests of this file.
+/// The undisturbed study, run once for the tests of this file. It outlives them (a static is
+/// never dropped), so it goes under the build's folder for test files, one copy replaced by each
+/// run of this file, and not into the temporary directory.
 fn reference() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = tmp("ckpt", "reference");
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("beltsim-ckpt-reference");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("reference dir");
         let out = dir.join("out");
         let study = study_file(&dir);
         ok(beltsim_with(

@@ -1,16 +1,12 @@
 //! The command line end to end: `check`, `run-one` (files written), refusals and aborts (exit
 //! codes, nothing written), `bench --json`.
-
-use std::path::PathBuf;
-
 mod common;
 
 use common::{beltsim, root};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("beltsim-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A folder that is not there yet, for `--out` (removed when the test has passed).
+fn tmp(name: &str) -> common::Scratch {
+    common::Scratch::absent("cli", name)
 }
 
 #[test]
@@ -181,8 +177,7 @@ fn bench_json_has_the_fields() {
 /// error after a quarter cycle halves at least 1.5x with half the paper's dt.
 #[test]
 fn convergence_writes_tables_and_errors_fall_with_dt() {
-    let out = std::env::temp_dir().join(format!("beltsim-conv-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = tmp("conv");
     let o = beltsim()
         .arg("convergence")
         .arg(root().join("configs/paper/scenes/default.toml"))
@@ -234,5 +229,4 @@ fn convergence_writes_tables_and_errors_fall_with_dt() {
         );
         assert!(coarse > 1.5 * fine, "{scheme} belt: {coarse} vs {fine}");
     }
-    let _ = std::fs::remove_dir_all(&out);
 }

@@ -483,5 +483,4 @@ fn mutated_scenes_and_studies_end_cleanly_under_caps() {
     // The cases reached every outcome: the suite is not refusing everything.
     assert!(t[0][0] > 0 && t[0][1] > 0, "check outcomes {:?}", t[0]);
     assert!(t[1][0] > 0, "no run-one case ran: {:?}", t[1]);
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -248,7 +248,6 @@ fn report_renders_in_chromium_with_the_numbers_of_results_csv() {
             cell(sc)
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -260,5 +259,4 @@ fn report_of_a_folder_without_a_study_is_an_input_error() {
     assert!(err.contains(&dir.display().to_string()), "{err}");
     assert!(err.contains("plan.json"), "{err}");
     assert!(!dir.join("report.html").exists());
-    let _ = std::fs::remove_dir_all(&dir);
 }

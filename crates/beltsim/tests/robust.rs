@@ -13,7 +13,7 @@ use common::{
     beltsim, kill9, results_json, resume, signal, spawn_study, study, wait_for, workers_of,
 };
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::Scratch {
     common::tmp("robust", name)
 }
 
@@ -117,7 +117,6 @@ fn a_stopped_worker_is_killed_by_the_watchdog_and_its_run_retried() {
         .find(|r| r["run"] == 1)
         .expect("run 1");
     assert_eq!(run1["attempt"], 1, "{run1}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -158,7 +157,6 @@ fn a_folder_in_use_is_refused_with_the_holders_pid_and_a_dead_holder_is_taken_ov
         results_json(&out)["missing_runs"].as_array().map(Vec::len),
         Some(0)
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -188,5 +186,4 @@ fn a_corrupt_record_is_named_as_such_and_its_run_redone() {
         "{e}"
     );
     assert_eq!(bytes(out.join("results.csv")), before);
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,13 +3,13 @@
 //! by task and `--resume` finishes it; partial aggregates of another plan are refused.
 //! `tools/slurm_test.sh` runs the same through a real Slurm.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod common;
 
 use common::{beltsim_with as beltsim, ok, results_json, study};
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::Scratch {
     common::tmp("shares", name)
 }
 
@@ -140,7 +140,6 @@ fn shares_merge_into_the_local_results_bit_for_bit() {
         e.contains("task-0001.bin") && e.contains("another plan"),
         "{e}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -160,5 +159,4 @@ fn bad_shares_and_launcher_options_are_refused() {
     let o = beltsim(&["aggregate"], &[&dir]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("plan.json"));
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -21,7 +21,7 @@ use common::{
     study_over, wait_for, workers_of,
 };
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> common::Scratch {
     common::tmp("study", name)
 }
 
@@ -324,7 +324,6 @@ fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
         let done = results_json(&out);
         assert_eq!(done["missing_runs"].as_array().map(Vec::len), Some(0));
         assert_eq!(done["failed_runs"].as_array().map(Vec::len), Some(0));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -598,7 +597,6 @@ fn adaptive_study_adds_seeds_until_the_target_is_met() {
         let reason = p["reason"].as_str().expect("reason");
         assert!(table.contains(&format!("<td>{reason}</td>")), "{reason}");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A figure study's pictures: Fig. 7's quick profile (an obstacle, trajectories) writes the
@@ -649,7 +647,6 @@ fn figure_studies_write_their_pictures() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     assert!(!out.join("profile_rho.png").exists());
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A sweep over `particles.size_draw`: the results name the draws as plain text, and the

@@ -16,11 +16,54 @@ pub fn beltsim() -> Command {
     Command::new(env!("CARGO_BIN_EXE_beltsim"))
 }
 
-/// A fresh, empty folder `beltsim-<suite>-<pid>-<name>` in the temporary directory.
-pub fn tmp(suite: &str, name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("beltsim-{suite}-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("tmp dir");
+/// A test's folder, removed with everything in it when the guard is dropped, unless the test
+/// is failing (its thread panicking): then it is kept for a look, and its path printed.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    /// `beltsim-<suite>-<pid>-<name>` in the temporary directory, removed if it is there
+    /// (from an earlier process of the same id) and not created.
+    pub fn absent(suite: &str, name: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("beltsim-{suite}-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        Scratch(d)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept the failing test's folder {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+/// A fresh, empty folder `beltsim-<suite>-<pid>-<name>` in the temporary directory, removed
+/// when the test has passed ([`Scratch`]).
+pub fn tmp(suite: &str, name: &str) -> Scratch {
+    let d = Scratch::absent(suite, name);
+    std::fs::create_dir_all(&*d).expect("tmp dir");
     d
 }
 
