@@ -9,6 +9,7 @@
 //! vectors (Gear 6 at AVX2, `integrator/avx2.rs`) does their operations in their order, and
 //! the test of every vector width compares its bits with theirs.
 
+use crate::column::Column;
 use crate::model::Scheme;
 use crate::vectors::Vectors;
 
@@ -94,14 +95,14 @@ pub fn correct_one(scheme: Scheme, r: &mut [f64; 6], target_r2: f64) {
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Axis {
     /// `r[k][i]`: k-th scaled derivative of disc i.
-    pub r: [Vec<f64>; 6],
+    pub r: [Column; 6],
 }
 
 impl Axis {
     /// `n` discs at rest at the origin.
     pub fn zeros(n: usize) -> Self {
         Self {
-            r: std::array::from_fn(|_| vec![0.0; n]),
+            r: std::array::from_fn(|_| Column::zeros(n)),
         }
     }
 

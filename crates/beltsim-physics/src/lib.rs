@@ -19,6 +19,7 @@
 // there alone (`forbid` could not be lifted for them).
 #![deny(unsafe_code)]
 
+pub mod column;
 pub mod error;
 pub mod forces;
 mod fpu;

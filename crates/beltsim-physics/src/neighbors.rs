@@ -15,6 +15,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::column::Column;
 use crate::forces::WIDE_EXTRA;
 use crate::math::min_image;
 use crate::vectors::Vectors;
@@ -44,39 +45,39 @@ const AVX512: u8 = 2;
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct VerletList {
     /// First disc of each pair.
-    pub pair_i: Vec<u32>,
+    pub pair_i: Column<u32>,
     /// Second disc of each pair.
-    pub pair_j: Vec<u32>,
+    pub pair_j: Column<u32>,
     /// `r_i + r_j` of each pair (m): the contact distance, read with the pair instead of from
     /// two scattered radii.
-    pub pair_sum: Vec<f64>,
+    pub pair_sum: Column,
     /// `m_i m_j / (m_i + m_j)` of each pair (in `<m>`): the pair's reduced mass, computed once
     /// per build instead of once per step.
-    pub pair_meff: Vec<f64>,
+    pub pair_meff: Column,
     /// Discs near the obstacle.
-    pub near_obstacle: Vec<u32>,
+    pub near_obstacle: Column<u32>,
     /// Discs in cell order after the last build (a locality-improving permutation).
-    pub order: Vec<u32>,
+    pub order: Column<u32>,
     /// x of every disc at the last build (m).
-    pub x_ref: Vec<f64>,
+    pub x_ref: Column,
     /// z of every disc at the last build (m).
-    pub z_ref: Vec<f64>,
+    pub z_ref: Column,
     /// Every disc's own skin at the last build (m): the pair (i, j) is listed within
     /// `r_i + r_j + s_i + s_j`, and the list holds while each disc's move, less a move common
     /// to all, stays within its skin ([`VerletList::holds_after_moves`]).
-    pub skin_of: Vec<f64>,
+    pub skin_of: Column,
     /// `s_i^2` of every disc (m^2), the bound of the step loop's per-disc test of the moves.
     #[serde(skip)]
-    pub drift_sq: Vec<f64>,
+    pub drift_sq: Column,
     /// Cell of every disc at the last build (column-major index).
     #[serde(skip)]
-    cell_of: Vec<u32>,
+    cell_of: Column<u32>,
     /// Start of every cell's discs in `order`, and one past the last cell's.
     #[serde(skip)]
-    cell_start: Vec<u32>,
+    cell_start: Column<u32>,
     /// Fill cursor of every cell during the counting sort.
     #[serde(skip)]
-    cell_fill: Vec<u32>,
+    cell_fill: Column<u32>,
     /// x, z and radius of the discs in `order` during a build (m): the pair search reads them
     /// contiguously instead of through `order`.
     #[serde(skip)]
@@ -84,7 +85,7 @@ pub struct VerletList {
     /// Scratch of the force loop's explicit pair loops ([`crate::forces::evaluate`]'s `wide`): one
     /// entry per pair and [`WIDE_EXTRA`] more.
     #[serde(skip)]
-    pub(crate) touching: Vec<u32>,
+    pub(crate) touching: Column<u32>,
     /// Number of builds so far.
     pub builds: u64,
 }
@@ -115,25 +116,25 @@ impl VerletList {
     /// An empty list with room for `n` discs.
     pub fn with_capacity(n: usize) -> Self {
         Self {
-            pair_i: Vec::with_capacity(8 * n),
-            pair_j: Vec::with_capacity(8 * n),
-            pair_sum: Vec::with_capacity(8 * n),
-            pair_meff: Vec::with_capacity(8 * n),
-            near_obstacle: Vec::with_capacity(n.min(1024)),
-            order: Vec::with_capacity(n),
-            x_ref: Vec::with_capacity(n),
-            z_ref: Vec::with_capacity(n),
-            skin_of: Vec::with_capacity(n),
-            drift_sq: Vec::with_capacity(n),
-            cell_of: Vec::with_capacity(n),
-            cell_start: Vec::with_capacity(4 * n + 64),
-            cell_fill: Vec::with_capacity(4 * n + 64),
+            pair_i: Column::with_capacity(8 * n),
+            pair_j: Column::with_capacity(8 * n),
+            pair_sum: Column::with_capacity(8 * n),
+            pair_meff: Column::with_capacity(8 * n),
+            near_obstacle: Column::with_capacity(n.min(1024)),
+            order: Column::with_capacity(n),
+            x_ref: Column::with_capacity(n),
+            z_ref: Column::with_capacity(n),
+            skin_of: Column::with_capacity(n),
+            drift_sq: Column::with_capacity(n),
+            cell_of: Column::with_capacity(n),
+            cell_start: Column::with_capacity(4 * n + 64),
+            cell_fill: Column::with_capacity(4 * n + 64),
             sorted: SortedDiscs {
-                x: Vec::with_capacity(n),
-                z: Vec::with_capacity(n),
-                r: Vec::with_capacity(n),
+                x: Column::with_capacity(n),
+                z: Column::with_capacity(n),
+                r: Column::with_capacity(n),
             },
-            touching: Vec::with_capacity(8 * n),
+            touching: Column::with_capacity(8 * n),
             builds: 0,
         }
     }
@@ -450,19 +451,19 @@ impl VerletList {
 /// scratch of a build.
 #[derive(Clone, Debug, Default)]
 struct SortedDiscs {
-    x: Vec<f64>,
-    z: Vec<f64>,
-    r: Vec<f64>,
+    x: Column,
+    z: Column,
+    r: Column,
 }
 
 /// The pairs a build has found so far (the list's four pair arrays): `i` and `j` hold `len`
 /// pairs, and room past them.
 struct Found {
-    i: Vec<u32>,
-    j: Vec<u32>,
+    i: Column<u32>,
+    j: Column<u32>,
     len: usize,
-    sum: Vec<f64>,
-    meff: Vec<f64>,
+    sum: Column,
+    meff: Column,
 }
 
 /// What the pair search reads: the discs in `order` (`order[a]` is the disc in slot `a`).

@@ -7,6 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::column::Column;
 use crate::error::{Abort, AbortKind, Phase, SetupError};
 use crate::forces::{
     self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally, Widths,
@@ -68,30 +69,30 @@ pub struct Simulation {
     /// `x = x_stored + image L`).
     image: Vec<i64>,
     /// Diameters `d_i` (m).
-    diameter: Vec<f64>,
+    diameter: Column,
     /// Radii `d_i / 2` (m).
-    radius: Vec<f64>,
+    radius: Column,
     /// `1 / d_i` (1/m).
-    inv_diameter: Vec<f64>,
+    inv_diameter: Column,
     /// Masses `m_i` (in `<m>`).
-    mass: Vec<f64>,
+    mass: Column,
     /// `dt^2 / (2 m_i)` (s^2, with `m_i` in `<m>`): turns a force per `<m>` into the `r_2`
     /// target of the corrector.
-    half_dt2_over_mass: Vec<f64>,
+    half_dt2_over_mass: Column,
     /// `m_eff / <m>` of each disc against the belt (dimensionless).
-    meff_belt: Vec<f64>,
+    meff_belt: Column,
     /// `m_eff / <m>` of each disc against the obstacle (dimensionless).
-    meff_obstacle: Vec<f64>,
+    meff_obstacle: Column,
     /// Scaled derivatives of x (`r_0` in m, wrapped into `[0, L)` at each list build).
     xs: Axis,
     /// Scaled derivatives of z (`r_0` in m, lab frame).
     zs: Axis,
     /// Horizontal forces of the last evaluation, per `<m>` (m/s^2 times `<m>`).
-    fx: Vec<f64>,
+    fx: Column,
     /// Vertical forces of the last evaluation, per `<m>` (m/s^2 times `<m>`).
-    fz: Vec<f64>,
+    fz: Column,
     /// Scratch buffer of the locality permutation (f64 vectors).
-    scratch_f64: Vec<f64>,
+    scratch_f64: Column,
     /// Scratch buffer of the locality permutation (integer vectors).
     scratch_i64: Vec<i64>,
     /// Verlet neighbour list.
@@ -179,21 +180,21 @@ impl Simulation {
             id: (0..n as u32).collect(),
             image: vec![0; n],
             radius: diameter.iter().map(|d| 0.5 * d).collect(),
-            inv_diameter,
+            inv_diameter: inv_diameter.into(),
             // Filled for dt below, with the dashpots' `gamma / dt` (`set_time_step_constants`).
-            half_dt2_over_mass: Vec::with_capacity(n),
+            half_dt2_over_mass: Column::zeros(n),
             meff_belt: mass.iter().map(|&m| effective_mass(m, wall_mass)).collect(),
             meff_obstacle: mass
                 .iter()
                 .map(|&m| effective_mass(m, obstacle_mass))
                 .collect(),
-            diameter,
-            mass,
+            diameter: diameter.into(),
+            mass: mass.into(),
             xs,
             zs,
-            fx: vec![0.0; n],
-            fz: vec![0.0; n],
-            scratch_f64: Vec::with_capacity(n),
+            fx: Column::zeros(n),
+            fz: Column::zeros(n),
+            scratch_f64: Column::zeros(n),
             scratch_i64: Vec::with_capacity(n),
             list: VerletList::with_capacity(n),
             list_geometry: ListGeometry {
@@ -445,9 +446,8 @@ impl Simulation {
     /// The constants that follow from the time step, for `dt` (s); the state is left as it is.
     pub(super) fn set_time_step_constants(&mut self, dt: f64) {
         self.dt = dt;
-        self.half_dt2_over_mass.clear();
         let h = self.mass.iter().map(|m| 0.5 * dt * dt / m);
-        self.half_dt2_over_mass.extend(h);
+        self.half_dt2_over_mass.fill_from(h);
         let c = &self.model.contact;
         self.force_params.damping_normal_over_dt = c.damping_normal_per_s / dt;
         self.force_params.damping_shear_over_dt = c.damping_shear_per_s / dt;
@@ -578,8 +578,7 @@ impl Simulation {
         let mean_x = vx.iter().sum::<f64>() * inv_n;
         let mean_z = vz.iter().sum::<f64>() * inv_n;
         let mut skins = std::mem::take(&mut self.scratch_f64);
-        skins.clear();
-        skins.extend(vx.iter().zip(vz).map(|(&x, &z)| {
+        skins.fill_from(vx.iter().zip(vz).map(|(&x, &z)| {
             let (dx, dz) = (x - mean_x, z - mean_z);
             lo + lifetime * (dx * dx + dz * dz).sqrt()
         }));
@@ -608,8 +607,7 @@ impl Simulation {
             &mut self.meff_belt,
             &mut self.meff_obstacle,
         ] {
-            buf.clear();
-            buf.extend(order.iter().map(|&o| v[o as usize]));
+            buf.fill_from(order.iter().map(|&o| v[o as usize]));
             std::mem::swap(v, &mut buf);
         }
         self.scratch_f64 = buf;
@@ -620,9 +618,8 @@ impl Simulation {
     fn permute_to_list_order(&mut self) {
         let order = std::mem::take(&mut self.list.order);
         let mut float_buf = std::mem::take(&mut self.scratch_f64);
-        let mut permute = |v: &mut Vec<f64>| {
-            float_buf.clear();
-            float_buf.extend(order.iter().map(|&o| v[o as usize]));
+        let mut permute = |v: &mut Column| {
+            float_buf.fill_from(order.iter().map(|&o| v[o as usize]));
             std::mem::swap(v, &mut float_buf);
         };
         for a in [&mut self.xs, &mut self.zs] {

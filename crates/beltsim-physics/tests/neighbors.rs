@@ -1,6 +1,7 @@
 //! The Verlet list finds every contact that a brute-force O(N^2) search finds, across the
 //! periodic boundary, and the forces of the list equal the brute-force forces.
 
+use beltsim_physics::column::Column;
 use beltsim_physics::forces::{self, BeltState, DiscView, ForceParams, Kinematics, Widths};
 use beltsim_physics::math::min_image;
 use beltsim_physics::neighbors::{ListGeometry, VerletList};
@@ -309,7 +310,7 @@ fn holds(refs: &[(f64, f64)], u: &[(f64, f64)], skins: &[f64], fixed: Option<f64
     let mut list = VerletList::default();
     list.x_ref = refs.iter().map(|r| r.0).collect();
     list.z_ref = refs.iter().map(|r| r.1).collect();
-    list.skin_of = skins.to_vec();
+    list.skin_of = Column::from_slice(skins);
     let x: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.0 + m.0).collect();
     let z: Vec<f64> = refs.iter().zip(u).map(|(r, m)| r.1 + m.1).collect();
     let answers: Vec<bool> = Vectors::available()

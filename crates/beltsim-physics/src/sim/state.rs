@@ -13,6 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Simulation;
+use crate::column::Column;
 use crate::error::Phase;
 use crate::forces::Tally;
 use crate::integrator::Axis;
@@ -25,11 +26,11 @@ pub struct SimState {
     id: Vec<u32>,
     image: Vec<i64>,
     /// The diameters in storage order: the packing, checked against the restart's.
-    diameter: Vec<f64>,
+    diameter: Column,
     xs: Axis,
     zs: Axis,
-    fx: Vec<f64>,
-    fz: Vec<f64>,
+    fx: Column,
+    fz: Column,
     list: VerletList,
     phase: Phase,
     step: u64,
