@@ -121,6 +121,7 @@ impl<T: Copy + Default> Column<T> {
     }
 
     /// Replace the contents by `values`, as `clear` and then `extend` of a `Vec` would.
+    #[inline]
     pub fn fill_from(&mut self, values: impl IntoIterator<Item = T>) {
         self.clear();
         self.extend(values);
@@ -149,10 +150,21 @@ impl<T: Copy + Default> Default for Column<T> {
     }
 }
 
+/// The values the iterator promises (its size hint's lower bound) are written straight into
+/// the room made for them, in a loop the compiler can vectorise; any more are pushed.
 impl<T: Copy + Default> Extend<T> for Column<T> {
+    #[inline]
     fn extend<I: IntoIterator<Item = T>>(&mut self, values: I) {
-        let values = values.into_iter();
-        self.reserve(values.size_hint().0);
+        let mut values = values.into_iter();
+        let promised = values.size_hint().0;
+        self.reserve(promised);
+        let end = self.start + self.len;
+        let mut written = 0;
+        for (dst, v) in self.buf[end..end + promised].iter_mut().zip(&mut values) {
+            *dst = v;
+            written += 1;
+        }
+        self.len += written;
         for v in values {
             self.push(v);
         }
