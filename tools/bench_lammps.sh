@@ -19,12 +19,15 @@
 # by more than PHYSICS_TOL (default 0.15, relative). Every measurement is pinned to CPU 0 when
 # taskset exists.
 #
-# Usage: tools/bench_lammps.sh [--pairs K] [--quick]
+# Usage: tools/bench_lammps.sh [--pairs K] [--quick] [--release]
 #   --pairs K  rounds, each a measurement pair at each N (default 3)
 #   --quick    smoke run: one pair, short runs, short settling (about 1 minute)
-# Environment: BELTSIM=/path/to/beltsim skips `cargo build --locked --quiet` and uses that
-#   binary (default: target/debug/beltsim, or under CARGO_TARGET_DIR); LMP=/path/to/lmp picks the
-#   LAMMPS binary; PHYSICS_TOL=0.15 the physics check's tolerance.
+#   --release  build and time the release binary (`cargo build --release`: about 15 minutes on
+#              2 cores the first time; its process starts 3 ms sooner than the debug binary's)
+# Environment: BELTSIM=/path/to/beltsim skips the build and uses that binary (default:
+#   target/debug/beltsim, or target/release/beltsim with --release, under CARGO_TARGET_DIR if
+#   set); LMP=/path/to/lmp picks the LAMMPS binary; PHYSICS_TOL=0.15 the physics check's
+#   tolerance.
 # Installs the Debian package `lammps` when no LAMMPS binary is found (needs root).
 # Takes 7 to 13 minutes with the default 3 pairs on one idle core (most of it the three
 # N = 20000 run-ones of half a minute to 2 minutes each), plus the build.
@@ -38,6 +41,7 @@ SPC=2000 # steps per belt cycle, dt = 1/(2000 f)
 
 PAIRS=3
 QUICK=0
+PROFILE=debug # the cargo profile's folder: debug, or release with --release
 PHYSICS_TOL=${PHYSICS_TOL:-0.15} # largest relative difference of V_x and height, see physics_agree
 
 die() {
@@ -60,6 +64,10 @@ parse_args() {
             ;;
         --quick)
             QUICK=1
+            shift
+            ;;
+        --release)
+            PROFILE=release
             shift
             ;;
         -h | --help) usage 0 ;;
@@ -102,11 +110,13 @@ find_beltsim() {
         [[ -x $BELTSIM ]] || die "BELTSIM=$BELTSIM is not an executable"
         return
     fi
-    echo "building beltsim (cargo build --locked --quiet) ..." >&2
-    (cd "$ROOT" && cargo build --locked --quiet) || die "cargo build failed"
+    local build=(cargo build --locked --quiet)
+    [[ $PROFILE = release ]] && build+=(--release)
+    echo "building beltsim (${build[*]}) ..." >&2
+    (cd "$ROOT" && "${build[@]}") || die "${build[*]} failed"
     local target_dir=${CARGO_TARGET_DIR:-target}
     [[ $target_dir = /* ]] || target_dir=$ROOT/$target_dir
-    BELTSIM=$target_dir/debug/beltsim
+    BELTSIM=$target_dir/$PROFILE/beltsim
 }
 
 # lammps INPUT VAR=VALUE...: run tools/lammps/INPUT serially, output on stdout.
