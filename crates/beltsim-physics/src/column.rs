@@ -231,12 +231,6 @@ impl<T: Copy + Default> FromIterator<T> for Column<T> {
     }
 }
 
-impl<T: Copy + Default> From<Vec<T>> for Column<T> {
-    fn from(values: Vec<T>) -> Self {
-        Self::from_slice(&values)
-    }
-}
-
 /// Serialised as the sequence of its values, the same as a `Vec<T>`.
 impl<T: Copy + Default + Serialize> Serialize for Column<T> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -246,7 +240,7 @@ impl<T: Copy + Default + Serialize> Serialize for Column<T> {
 
 impl<'de, T: Copy + Default + Deserialize<'de>> Deserialize<'de> for Column<T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        Vec::<T>::deserialize(d).map(Self::from)
+        Vec::<T>::deserialize(d).map(|values| Self::from_slice(&values))
     }
 }
 

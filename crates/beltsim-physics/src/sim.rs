@@ -154,8 +154,8 @@ impl Simulation {
             shear: model.contact.damping_shear_per_s != 0.0,
             obstacle: model.obstacle.is_some(),
         };
-        let diameter: Vec<f64> = discs.iter().map(|d| d.diameter_m).collect();
-        let mass: Vec<f64> = diameter.iter().map(|&d| model.mass_of(d)).collect();
+        let diameter: Column = discs.iter().map(|d| d.diameter_m).collect();
+        let mass: Column = diameter.iter().map(|&d| model.mass_of(d)).collect();
         let wall_mass = model.wall_disc_mass();
         let obstacle_mass = model.obstacle_mass();
         let vectors = Vectors::detect();
@@ -168,7 +168,7 @@ impl Simulation {
             zs.r[1][i] = d.vz_m_s * dt;
         }
         let d_max = diameter.iter().copied().fold(0.0, f64::max);
-        let inv_diameter: Vec<f64> = diameter.iter().map(|d| 1.0 / d).collect();
+        let inv_diameter: Column = diameter.iter().map(|d| 1.0 / d).collect();
         let max_inv_diameter = inv_diameter.iter().copied().fold(0.0, f64::max);
         let obstacle = model.obstacle.map(|o| ObstacleGeom {
             x: o.x_m,
@@ -180,7 +180,7 @@ impl Simulation {
             id: (0..n as u32).collect(),
             image: vec![0; n],
             radius: diameter.iter().map(|d| 0.5 * d).collect(),
-            inv_diameter: inv_diameter.into(),
+            inv_diameter,
             // Filled for dt below, with the dashpots' `gamma / dt` (`set_time_step_constants`).
             half_dt2_over_mass: Column::zeros(n),
             meff_belt: mass.iter().map(|&m| effective_mass(m, wall_mass)).collect(),
@@ -188,8 +188,8 @@ impl Simulation {
                 .iter()
                 .map(|&m| effective_mass(m, obstacle_mass))
                 .collect(),
-            diameter: diameter.into(),
-            mass: mass.into(),
+            diameter,
+            mass,
             xs,
             zs,
             fx: Column::zeros(n),
