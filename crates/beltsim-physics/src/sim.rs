@@ -9,15 +9,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::column::Column;
 use crate::error::{Abort, AbortKind, Phase, SetupError};
-use crate::forces::{
-    self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally, Widths,
-};
+use crate::forces::{self, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally, Widths};
 use crate::integrator::Axis;
 use crate::model::{effective_mass, Model, Protocol, Scheme};
 use crate::neighbors::{ListGeometry, VerletList};
 use crate::setup::check_model;
 use crate::stability::{self, StabilityReport};
 
+mod belt;
 mod protocol;
 mod run;
 mod state;
@@ -63,6 +62,8 @@ pub struct Simulation {
     dt: f64,
     /// Steps per belt cycle (the cycle is a whole number of steps).
     steps_per_cycle: u64,
+    /// The belt's phase at each step of a cycle (`sim/belt.rs`).
+    belt_phases: belt::BeltPhases,
     /// Original index of the disc in each storage slot.
     id: Vec<u32>,
     /// Periodic image of each disc: how many widths L its x was wrapped back by (unwrapped
@@ -228,6 +229,7 @@ impl Simulation {
             scheme: variant.scheme,
             dt,
             steps_per_cycle,
+            belt_phases: belt::BeltPhases::new(steps_per_cycle),
             model,
             protocol,
         };
@@ -398,31 +400,6 @@ impl Simulation {
         s * inv_dt2 / self.n().max(1) as f64
     }
 
-    /// Belt state at shaking time `t` (s); at rest at z = 0 while the belt is off.
-    fn belt_at(&self, t: f64) -> BeltState {
-        if !self.belt_on {
-            return BeltState::default();
-        }
-        let b = &self.model.belt;
-        let w = b.omega();
-        let (s, c) = (w * t).sin_cos();
-        BeltState {
-            z: b.amplitude_z_m * s,
-            vx_dt: b.amplitude_x_m * w * c * self.dt,
-            vz_dt: b.amplitude_z_m * w * c * self.dt,
-        }
-    }
-
-    /// Belt position (x, z) at the current time (m).
-    pub fn belt_position(&self) -> (f64, f64) {
-        if !self.belt_on {
-            return (0.0, 0.0);
-        }
-        let b = &self.model.belt;
-        let s = (b.omega() * self.time_s()).sin();
-        (b.amplitude_x_m * s, b.amplitude_z_m * s)
-    }
-
     /// Change the time step to `dt` (s), if it is another: the scaled derivatives
     /// `r_k = dt^k / k! d^k r / dt^k` of every disc are multiplied by `(dt / dt_before)^k`,
     /// the same motion at the new step. Returns whether it changed.
@@ -495,7 +472,7 @@ impl Simulation {
     /// the step being taken.
     #[inline(always)]
     fn forces<const SHEAR: bool, const OBSTACLE: bool>(&mut self) -> Tally {
-        let belt = self.belt_at((self.step + 1) as f64 * self.dt);
+        let belt = self.belt_at(self.step + 1);
         let widths = Widths {
             belt: self.vectors,
             pairs: self.pair_vectors,
