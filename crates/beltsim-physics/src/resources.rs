@@ -3,6 +3,7 @@
 //! layer compares them with the machine and with documented bounds.
 
 use crate::model::{Model, Protocol, LATTICE_PITCH};
+use crate::sim::BELT_TABLE_MAX_STEPS;
 use crate::stability::StabilityReport;
 
 /// Bytes of state per disc, with room to spare: positions and velocities with all scaled
@@ -12,8 +13,9 @@ pub const BYTES_PER_DISC: f64 = 1024.0;
 /// The estimate of one run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Resources {
-    /// Memory (bytes): discs, cell grid, neighbour list, profile blocks, sample series,
-    /// snapshots and trajectory frames, twice over for the record's encoding.
+    /// Memory (bytes): discs, cell grid, neighbour list, the belt's table of a cycle, profile
+    /// blocks, sample series, snapshots and trajectory frames, the last four twice over for the
+    /// record's encoding.
     pub memory_bytes: f64,
     /// Integration steps at most: settling up to `settle_max_s`, the transient and the
     /// averaging window.
@@ -51,8 +53,10 @@ pub fn estimate(model: &Model, protocol: &Protocol, report: &StabilityReport) ->
         .map_or(0.0, |every| {
             (steps_per_cycle / every.max(1) as f64).ceil() * n * 2.0 * 8.0
         });
+    // The belt's sine and cosine at each step of a cycle, up to the table's longest cycle.
+    let belt_table = steps_per_cycle.min(BELT_TABLE_MAX_STEPS as f64) * 16.0;
     let memory_bytes =
-        n * BYTES_PER_DISC + grid + 2.0 * (profile + series + snapshots + trajectory);
+        n * BYTES_PER_DISC + grid + belt_table + 2.0 * (profile + series + snapshots + trajectory);
     Resources {
         memory_bytes,
         steps,

@@ -16,7 +16,7 @@ use super::Simulation;
 use crate::forces::BeltState;
 
 /// The longest cycle (steps) whose sines and cosines are kept in a table (1 MB).
-pub(super) const TABLE_MAX_STEPS: u64 = 1 << 16;
+pub(crate) const TABLE_MAX_STEPS: u64 = 1 << 16;
 
 /// The sine and cosine of the belt's phase at each step of a cycle.
 #[derive(Clone, Debug, Default)]
