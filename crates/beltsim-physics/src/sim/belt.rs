@@ -19,7 +19,7 @@ use crate::forces::BeltState;
 pub(crate) const TABLE_MAX_STEPS: u64 = 1 << 16;
 
 /// The sine and cosine of the belt's phase at each step of a cycle.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(super) struct BeltPhases {
     /// Steps per belt cycle (at least 1).
     steps_per_cycle: u64,
@@ -93,8 +93,8 @@ impl Simulation {
 mod tests {
     use super::*;
 
-    /// The table of the table's own path and the one of a cycle computed step by step hold the
-    /// same bits: only the memory differs.
+    /// The table and the phases computed step by step (a cycle past the table's longest) hold
+    /// the same bits: only the memory differs.
     #[test]
     fn the_table_is_the_phases_computed_step_by_step() {
         let spc = 2000;
@@ -114,8 +114,8 @@ mod tests {
     }
 
     /// Every cycle starts with the belt at exactly z = 0 moving up at full speed, and reaches
-    /// the top (sin = 1) a quarter of a cycle later, however late the cycle: `sin(w k dt)`
-    /// carries an error that grows with `k` (at k = 2^40 steps of 1/80000 s about 2e-7).
+    /// the top (sin = 1) a quarter of a cycle later, however late the cycle: the angle `w k dt`
+    /// carries an error that grows with `k` (of order 1e-7 rad at k = 2^40 steps of 1/80000 s).
     #[test]
     fn every_cycle_is_the_same_cycle() {
         let spc = 2000;
