@@ -473,7 +473,7 @@ impl Simulation {
     /// the step being taken.
     #[inline(always)]
     fn forces<const SHEAR: bool, const OBSTACLE: bool>(&mut self) -> Tally {
-        let belt = self.belt_at(self.step + 1);
+        let belt = self.belt_for_step();
         let widths = Widths {
             belt: self.vectors,
             pairs: self.pair_vectors,

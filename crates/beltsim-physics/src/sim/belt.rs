@@ -78,6 +78,13 @@ impl Simulation {
         }
     }
 
+    /// The belt that the forces of the step being taken see: at the step's end, step
+    /// `step + 1`, where the predictor has moved the discs.
+    #[inline]
+    pub(super) fn belt_for_step(&self) -> BeltState {
+        self.belt_at(self.step + 1)
+    }
+
     /// Belt position (x, z) at the current time (m).
     pub fn belt_position(&self) -> (f64, f64) {
         if !self.belt_on {
@@ -92,6 +99,40 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::{Model, Protocol};
+
+    /// The forces of step `k` see the belt of eq. 1 at `t = (k + 1) dt`, the end of the step
+    /// (the paper's scene, 40 Hz, 2000 steps a cycle: one step earlier would put it 3e-6 m
+    /// off), and the samples see it at `t = k dt`; at rest until shaking starts.
+    #[test]
+    fn the_forces_see_the_belt_at_the_end_of_the_step() {
+        let m = Model::paper();
+        let mut sim = Simulation::new(m.clone(), Protocol::paper(&m)).expect("paper scene");
+        let at_rest = sim.belt_for_step();
+        assert_eq!((at_rest.z, at_rest.vx_dt, at_rest.vz_dt), (0.0, 0.0, 0.0));
+        sim.start_shaking();
+        let (b, dt) = (&m.belt, sim.dt());
+        let w = TAU * b.frequency_hz;
+        for k in [0u64, 1, 499, 1998, 1999, 2000, 123_457] {
+            sim.step = k;
+            let got = sim.belt_for_step();
+            let t = (k + 1) as f64 * dt;
+            let (s, c) = (w * t).sin_cos();
+            let tol = 1e-12 * b.amplitude_z_m;
+            assert!((got.z - b.amplitude_z_m * s).abs() < tol, "z at step {k}");
+            assert!(
+                (got.vz_dt - b.amplitude_z_m * w * c * dt).abs() < tol,
+                "v_z at step {k}"
+            );
+            assert!(
+                (got.vx_dt - b.amplitude_x_m * w * c * dt).abs() < tol,
+                "v_x at step {k}"
+            );
+            let (x, z) = sim.belt_position();
+            let (s, _) = (w * (k as f64 * dt)).sin_cos();
+            assert!((x - b.amplitude_x_m * s).abs() < tol && (z - b.amplitude_z_m * s).abs() < tol);
+        }
+    }
 
     /// The table and the phases computed step by step (a cycle past the table's longest) hold
     /// the same bits: only the memory differs.
