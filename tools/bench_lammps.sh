@@ -10,14 +10,14 @@
 # a pair at N = 200 and then one at N = 20000, a pair being a timed LAMMPS shaking run, then
 # `beltsim bench` (the kernel, Gear 6, on this scene: its rigid-belt cases; the median of its
 # repetitions) and a full `beltsim run-one` (settling, 45 + 45 cycles, the default sampling
-# and output) in turn, as many times as fit in about 3 s of run-ones (at least once), and the
-# medians of each: see measure_pair. Both codes shake 10 cycles before they are timed, as
-# `beltsim bench` does (the transient's first cycles are cheaper than the steady state; see
-# WARM_CYCLES in its source). It prints the medians, their ratios, the medians of the pairs'
-# own ratios (of runs minutes apart, not the whole sitting), and a physics check at N = 200
-# (V_x and the mean height above the belt in both codes), and exits non-zero where they differ
-# by more than PHYSICS_TOL (default 0.15, relative). Every measurement is pinned to CPU 0 when
-# taskset exists.
+# and output) in turn, as many times as fit in about 3 s of run-ones (at least once), then the
+# kernel once more, and the medians of each: see measure_pair. Both codes shake 10 cycles
+# before they are timed, as `beltsim bench` does (the transient's first cycles are cheaper than
+# the steady state; see WARM_CYCLES in its source). It prints the medians, their ratios, the
+# medians of the pairs' own ratios (of runs minutes apart, not the whole sitting), and a
+# physics check at N = 200 (V_x and the mean height above the belt in both codes), and exits
+# non-zero where they differ by more than PHYSICS_TOL (default 0.15, relative). Every
+# measurement is pinned to CPU 0 when taskset exists.
 #
 # Usage: tools/bench_lammps.sh [--pairs K] [--quick] [--release]
 #   --pairs K  rounds, each a measurement pair at each N (default 3)
@@ -217,7 +217,10 @@ physics_check() {
 # repetitions. Taken in turn, the two are measured in the same seconds: the machine's slow
 # spells last seconds to minutes, and a single run-one at N = 200 lasts half a second (in
 # sitting AG, with one kernel and one run-one a pair, three run-ones were 0.67x, 0.97x and
-# 0.86x their pair's kernel). Appends the medians to LIST_LAMMPS/KERNEL/RUN[N].
+# 0.86x their pair's kernel). A last kernel after the last run-one puts a kernel on each side of
+# every run-one: at N = 20000 the pair's kernel is then the mean of the one before its run-one and
+# the one after (the median of two), so that a drift of the machine over the run-one's minute
+# counts on both sides. Appends the medians to LIST_LAMMPS/KERNEL/RUN[N].
 measure_pair() {
     local n=$1 k=$2 l b e run rate secs spent=0 kernels=() runs=()
     l=$(time_lammps "$n")
@@ -229,11 +232,12 @@ measure_pair() {
         spent=$(awk -v s="$spent" -v t="$secs" 'BEGIN { print s + t }')
         awk -v s="$spent" -v m="$RUN_REPEAT_S" 'BEGIN { exit !(s < m) }' || break
     done
+    kernels+=("$(time_kernel "$n")")
     b=$(printf '%s\n' "${kernels[@]}" | median)
     e=$(printf '%s\n' "${runs[@]}" | median)
     printf '  N = %-6d pair %d: LAMMPS %.4g, beltsim kernel %.4g, beltsim run-one %.4g' \
         "$n" "$k" "$l" "$b" "$e" >&2
-    printf ' (medians of %d in turn)\n' "${#runs[@]}" >&2
+    printf ' (medians of %d kernels and %d run-ones in turn)\n' "${#kernels[@]}" "${#runs[@]}" >&2
     LIST_LAMMPS[$n]+=" $l" LIST_KERNEL[$n]+=" $b" LIST_RUN[$n]+=" $e"
 }
 
