@@ -112,7 +112,7 @@ mod tests {
         assert_eq!((at_rest.z, at_rest.vx_dt, at_rest.vz_dt), (0.0, 0.0, 0.0));
         sim.start_shaking();
         let (b, dt) = (&m.belt, sim.dt());
-        let w = TAU * b.frequency_hz;
+        let w = b.omega();
         for k in [0u64, 1, 499, 1998, 1999, 2000, 123_457] {
             sim.step = k;
             let got = sim.belt_for_step();
