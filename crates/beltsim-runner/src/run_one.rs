@@ -83,22 +83,24 @@ pub fn run(
         variant: sim.variant(),
     };
     let mut bar = Bar::new(&name, !quiet);
-    let settle_max = protocol.settle_max_s;
+    let steps_per_cycle = sim.steps_per_cycle();
     let start = Instant::now();
     let result = sim.run(&mut |e| {
         let Event::Progress(p) = e else { return };
-        // Settling counts as the first 10% of the bar (its length is not known in advance).
-        let (f, status) = match p.phase {
+        let (done, status) = match p.phase {
             Phase::Settle => (
-                0.1 * (p.time_s / settle_max).min(1.0),
+                p.settle_steps,
                 format!("settling, <v^2> = {:.2e} m^2/s^2", p.mean_sq_velocity_m2_s2),
             ),
             Phase::Shake => (
-                0.1 + 0.9 * p.cycle as f64 / p.cycles_total.max(1) as f64,
+                p.settle_steps + p.cycle * steps_per_cycle,
                 format!("cycle {}/{}", p.cycle, p.cycles_total),
             ),
         };
-        bar.update(f, &status);
+        bar.update(
+            step_fraction(done, p.settle_steps, p.cycles_total * steps_per_cycle),
+            &status,
+        );
     });
     bar.update(1.0, "done");
     bar.finish();
@@ -163,4 +165,39 @@ pub fn run(
     );
     println!("results in {}", out_dir.display());
     Ok(())
+}
+
+/// The bar's fraction: `done` steps of the run's known ones, settling's `settle` so far and
+/// the shaking's `shake`, so that its ETA (the time so far scaled by the steps left over the
+/// steps done) is counted in steps. Settling's length is not known in advance: while it goes,
+/// its steps so far stand for all of it, and the ETA errs high by as much as a settling step
+/// costs more than a shaken one (about 2x at N = 20000). Before, settling was the bar's first
+/// 10% over `settle_max_s` of simulated time, and the ETA erred by the cap over settling's
+/// length (283 s shown for a run of 40 s).
+fn step_fraction(done: u64, settle: u64, shake: u64) -> f64 {
+    let known = settle.saturating_add(shake);
+    if known == 0 {
+        0.0
+    } else {
+        done as f64 / known as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::step_fraction;
+
+    #[test]
+    fn the_bar_counts_steps_settling_so_far_and_all_of_the_shaking() {
+        // While settling, 2000 steps of a run with 180000 shaking steps: the ETA is the time
+        // so far times 180000 / 2000.
+        let f = step_fraction(2000, 2000, 180_000);
+        assert!((f - 2000.0 / 182_000.0).abs() < 1e-15, "{f}");
+        assert!(((1.0 - f) / f - 90.0).abs() < 1e-9);
+        // Shaking, 45 of 90 cycles of 2000 steps after 4000 settling steps.
+        let f = step_fraction(4000 + 90_000, 4000, 180_000);
+        assert!((f - 94_000.0 / 184_000.0).abs() < 1e-15, "{f}");
+        assert_eq!(step_fraction(184_000, 4000, 180_000), 1.0);
+        assert_eq!(step_fraction(0, 0, 0), 0.0);
+    }
 }

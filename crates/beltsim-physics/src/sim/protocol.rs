@@ -34,6 +34,8 @@ pub struct Progress {
     pub cycles_total: u64,
     /// Simulated time in the phase (s).
     pub time_s: f64,
+    /// Settling's steps: those so far while settling, all of them once shaking.
+    pub settle_steps: u64,
     /// Mean squared velocity per disc (m^2/s^2).
     pub mean_sq_velocity_m2_s2: f64,
 }
@@ -149,6 +151,7 @@ impl Simulation {
                     cycle: 0,
                     cycles_total: self.protocol.transient_cycles + self.protocol.average_cycles,
                     time_s: self.time_s(),
+                    settle_steps: self.step,
                     mean_sq_velocity_m2_s2: mean_sq_velocity,
                 }));
             }

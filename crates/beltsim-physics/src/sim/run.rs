@@ -277,6 +277,7 @@ impl Run {
             cycle,
             cycles_total: total_cycles,
             time_s: sim.time_s(),
+            settle_steps: st.settle.map_or(0, |s| s.steps),
             mean_sq_velocity_m2_s2: sim.mean_sq_velocity(),
         }));
         if is_snapshot_cycle(cycle, snapshots, average, total_cycles) {
