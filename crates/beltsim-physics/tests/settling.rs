@@ -1,5 +1,6 @@
 //! Settling: its time step (a whole multiple of the run's, checked against the stability
-//! bound), the exact change of step at either end of it, and its end test.
+//! bound), the exact change of step at either end of it, its end test, and its steps in the
+//! progress reports.
 
 mod common;
 
@@ -176,4 +177,34 @@ fn a_released_bed_settles_on_the_belt_not_in_the_air() {
         lowest < 0.0 && lowest > -0.5e-3,
         "lowest disc's bottom at {lowest} m"
     );
+}
+
+/// The progress reports carry settling's steps, which the run-one bar counts: while settling
+/// the steps so far, one report every belt cycle's steps of them (2000 at 40 Hz); once shaking
+/// all of settling's, the count its outcome gives, in every cycle's report.
+#[test]
+fn the_progress_reports_carry_settling_steps() {
+    let (m, mut p) = paper_at(40.0);
+    p.transient_cycles = 1;
+    p.average_cycles = 2;
+    let sim = Simulation::new(m, p).expect("the paper's scene");
+    let spc = sim.steps_per_cycle();
+    let (mut settling, mut shaking) = (Vec::new(), Vec::new());
+    let out = sim
+        .run(&mut |e| {
+            if let Event::Progress(r) = e {
+                match r.phase {
+                    Phase::Settle => settling.push(r.settle_steps),
+                    Phase::Shake => shaking.push(r.settle_steps),
+                }
+            }
+        })
+        .expect("run");
+    assert!(out.settle.settled);
+    let expected: Vec<u64> = (1..=settling.len() as u64).map(|k| k * spc).collect();
+    assert!(!settling.is_empty());
+    assert_eq!(settling, expected);
+    assert!(out.settle.steps >= settling.len() as u64 * spc);
+    assert!(out.settle.steps < (settling.len() as u64 + 1) * spc);
+    assert_eq!(shaking, vec![out.settle.steps; 3]);
 }

@@ -171,9 +171,8 @@ pub fn run(
 /// the shaking's `shake`, so that its ETA (the time so far scaled by the steps left over the
 /// steps done) is counted in steps. Settling's length is not known in advance: while it goes,
 /// its steps so far stand for all of it, and the ETA errs high by as much as a settling step
-/// costs more than a shaken one (about 2x at N = 20000). Before, settling was the bar's first
-/// 10% over `settle_max_s` of simulated time, and the ETA erred by the cap over settling's
-/// length (283 s shown for a run of 40 s).
+/// costs more than a shaken one (about 2x at N = 20000, 1.5x at N = 200), not by how far
+/// settling ends before its cap `settle_max_s`.
 fn step_fraction(done: u64, settle: u64, shake: u64) -> f64 {
     let known = settle.saturating_add(shake);
     if known == 0 {
