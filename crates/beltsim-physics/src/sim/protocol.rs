@@ -283,11 +283,12 @@ impl Simulation {
     /// Positions, velocities and diameters now, discs in their original order.
     pub(super) fn snapshot(&self, cycle: u64) -> Snapshot {
         let n = self.n();
+        let (belt_x_m, belt_z_m) = self.belt_position();
         let mut s = Snapshot {
             cycle,
             time_s: self.time_s(),
-            belt_x_m: self.belt_position().0,
-            belt_z_m: self.belt_position().1,
+            belt_x_m,
+            belt_z_m,
             x_m: vec![0.0; n],
             z_m: vec![0.0; n],
             vx_m_s: vec![0.0; n],
