@@ -3,7 +3,7 @@
 //! layer compares them with the machine and with documented bounds.
 
 use crate::model::{Model, Protocol, LATTICE_PITCH};
-use crate::sim::BELT_TABLE_MAX_STEPS;
+use crate::sim::belt_table_bytes;
 use crate::stability::StabilityReport;
 
 /// Bytes of state per disc, with room to spare: positions and velocities with all scaled
@@ -53,8 +53,8 @@ pub fn estimate(model: &Model, protocol: &Protocol, report: &StabilityReport) ->
         .map_or(0.0, |every| {
             (steps_per_cycle / every.max(1) as f64).ceil() * n * 2.0 * 8.0
         });
-    // The belt's sine and cosine at each step of a cycle, up to the table's longest cycle.
-    let belt_table = steps_per_cycle.min(BELT_TABLE_MAX_STEPS as f64) * 16.0;
+    // The belt's sine and cosine at each step of a cycle (no table for the longest cycles).
+    let belt_table = belt_table_bytes(report.steps_per_cycle) as f64;
     let memory_bytes =
         n * BYTES_PER_DISC + grid + belt_table + 2.0 * (profile + series + snapshots + trajectory);
     Resources {

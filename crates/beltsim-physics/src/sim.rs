@@ -24,7 +24,7 @@ mod step;
 
 pub use crate::ledger::EnergyLedger;
 pub use crate::setup::{place, DiscInit};
-pub(crate) use belt::TABLE_MAX_STEPS as BELT_TABLE_MAX_STEPS;
+pub(crate) use belt::table_bytes as belt_table_bytes;
 pub use protocol::{Event, Progress, RunOutput, SettleOutcome};
 pub use run::{Run, RunCheckpoint, RunState, Stage};
 pub use state::SimState;

@@ -18,6 +18,16 @@ use crate::forces::BeltState;
 /// The longest cycle (steps) whose sines and cosines are kept in a table (1 MB).
 pub(crate) const TABLE_MAX_STEPS: u64 = 1 << 16;
 
+/// Bytes of the table of a cycle of `steps_per_cycle` steps: a `(sin, cos)` pair a step up to
+/// [`TABLE_MAX_STEPS`] steps, none beyond (each step then computes its own).
+pub(crate) fn table_bytes(steps_per_cycle: u64) -> usize {
+    if steps_per_cycle <= TABLE_MAX_STEPS {
+        steps_per_cycle as usize * std::mem::size_of::<(f64, f64)>()
+    } else {
+        0
+    }
+}
+
 /// The sine and cosine of the belt's phase at each step of a cycle.
 #[derive(Clone, Debug)]
 pub(super) struct BeltPhases {
@@ -32,7 +42,7 @@ impl BeltPhases {
     /// The phases of a cycle of `steps_per_cycle` steps (taken as at least 1).
     pub(super) fn new(steps_per_cycle: u64) -> Self {
         let steps_per_cycle = steps_per_cycle.max(1);
-        let table = if steps_per_cycle <= TABLE_MAX_STEPS {
+        let table = if table_bytes(steps_per_cycle) > 0 {
             (0..steps_per_cycle)
                 .map(|j| angle(j, steps_per_cycle).sin_cos())
                 .collect()
@@ -152,6 +162,10 @@ mod tests {
         }
         assert!(BeltPhases::new(TABLE_MAX_STEPS + 1).table.is_empty());
         assert_eq!(BeltPhases::new(TABLE_MAX_STEPS).table.len(), 1 << 16);
+        // The memory estimate's count is the table's size.
+        assert_eq!(table_bytes(spc), 2000 * 16);
+        assert_eq!(table_bytes(TABLE_MAX_STEPS), 1 << 20);
+        assert_eq!(table_bytes(TABLE_MAX_STEPS + 1), 0);
     }
 
     /// Every cycle starts with the belt at exactly z = 0 moving up at full speed, and reaches
