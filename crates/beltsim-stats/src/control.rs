@@ -9,6 +9,8 @@
 //! freedom, and is widened by the Student-t quantile so that `estimate ± sem` is a 68.27%
 //! interval also for a handful of runs (with 4 runs, 2 degrees of freedom, the factor is 1.32).
 
+use std::sync::OnceLock;
+
 use serde::{Deserialize, Serialize};
 
 /// Running co-moments of pairs `(x, y)`, mergeable exactly like [`crate::Running`].
@@ -128,11 +130,16 @@ pub fn t_one_sigma(dof: u64) -> f64 {
         let nu = dof as f64;
         return 1.0 + 0.5 / nu + 0.25 / (nu * nu);
     }
-    static TABLE: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
-    TABLE.get_or_init(|| (1..=TABLE_DOF).map(t_quantile_one_sigma).collect())[dof as usize - 1]
+    // Each entry is integrated when first asked for: one takes about 2.4 ms (60 bisections of
+    // a 2000-panel integral), the whole table 0.6 s, which a study's aggregator spent for the
+    // one or two degrees of freedom its points have.
+    static TABLE: [OnceLock<f64>; TABLE_DOF as usize] =
+        [const { OnceLock::new() }; TABLE_DOF as usize];
+    *TABLE[dof as usize - 1].get_or_init(|| t_quantile_one_sigma(dof))
 }
 
-/// Degrees of freedom up to which [`t_one_sigma`] integrates the density (once, then tabled).
+/// Degrees of freedom up to which [`t_one_sigma`] integrates the density (once for each, then
+/// kept).
 const TABLE_DOF: u64 = 256;
 
 /// The quantile of [`t_one_sigma`] by bisection on the CDF.
