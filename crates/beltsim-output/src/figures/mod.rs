@@ -9,6 +9,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use beltsim_study::{Plan, Point};
+use rayon::prelude::*;
 
 use crate::plot::{self, Curve};
 use crate::point_stats::PointStats;
@@ -31,10 +32,22 @@ fn title(plan: &Plan, panel: Option<&str>, what: &str) -> String {
 /// first axis, a curve per value of the later axes), `profile_rho[_PANEL]` and
 /// `profile_ux[_PANEL]` (one per panel, all points when the study names none), and each
 /// recorded point's `snapshot_point_NNN` and `trajectory_point_NNN`.
+///
+/// The figures are drawn side by side on rayon's threads, the snapshot and trajectory pictures
+/// point by point: they are drawn after the runs, when the cores are free. A failed figure's
+/// error is returned after the others are drawn.
 pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
-    vx_figure(dir, plan, stats)?;
-    profile_figures(dir, plan, stats)?;
-    frames(dir, plan)
+    let (summary, pictures) = rayon::join(
+        || vx_figure(dir, plan, stats).and_then(|()| profile_figures(dir, plan, stats)),
+        || {
+            plan.points
+                .par_iter()
+                .map(|p| frames(dir, plan, p))
+                .collect::<Vec<Result<()>>>()
+        },
+    );
+    summary?;
+    pictures.into_iter().collect()
 }
 
 /// Which points a study's figures draw, decided once for all its figures.
@@ -261,105 +274,103 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
     Ok(())
 }
 
-/// Snapshot and trajectory pictures of each point whose scene records them, from the point's
-/// first run with a record: `snapshot_point_NNN`, `trajectory_point_NNN`.
-fn frames(dir: &Path, plan: &Plan) -> Result<()> {
-    for p in &plan.points {
-        let Some(rec) = plan
-            .runs
-            .iter()
-            .filter(|r| r.point == p.index)
-            .find_map(|r| RunRecord::load(dir, r).ok().flatten())
-        else {
-            continue;
+/// Snapshot and trajectory pictures of point `p` where its scene records them, from the
+/// point's first run with a record: `snapshot_point_NNN`, `trajectory_point_NNN`.
+fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
+    let Some(rec) = plan
+        .runs
+        .iter()
+        .filter(|r| r.point == p.index)
+        .find_map(|r| RunRecord::load(dir, r).ok().flatten())
+    else {
+        return Ok(());
+    };
+    let d = rec.mean_diameter_m;
+    let l = rec.width_m / d;
+    let label = short_label(p, 0);
+    let label = if label.is_empty() {
+        String::new()
+    } else {
+        format!(", {label}")
+    };
+    // The obstacle in <d>, and the title's word for it.
+    let obstacle = rec.obstacle_m.map(|[x, z, o]| [x / d, z / d, 0.5 * o / d]);
+    let grey = obstacle.map_or(String::new(), |o| {
+        format!(
+            ", obstacle d_o = {} ⟨d⟩ in grey",
+            labels::number(2.0 * o[2], "")
+        )
+    });
+    if let Some(s) = rec.output.snapshots.last() {
+        let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
+        let n = s.x_m.len();
+        let vmax = (0..n).map(speed).fold(1e-12, f64::max);
+        // The fastest disc's arrow is ARROW_D long.
+        const ARROW_D: f64 = 1.5;
+        let frame = plot::Frame {
+            width_d: l,
+            discs: (0..n)
+                .map(|k| {
+                    [
+                        s.x_m[k] / d,
+                        s.z_m[k] / d,
+                        0.5 * s.diameter_m[k] / d,
+                        speed(k),
+                    ]
+                })
+                .collect(),
+            arrows: (0..n)
+                .map(|k| {
+                    [
+                        s.x_m[k] / d,
+                        s.z_m[k] / d,
+                        ARROW_D * s.vx_m_s[k] / vmax,
+                        ARROW_D * s.vz_m_s[k] / vmax,
+                    ]
+                })
+                .collect(),
+            paths: vec![],
+            belt_z_d: Some(s.belt_z_m / d),
+            obstacle,
         };
-        let d = rec.mean_diameter_m;
-        let l = rec.width_m / d;
-        let label = short_label(p, 0);
-        let label = if label.is_empty() {
-            String::new()
-        } else {
-            format!(", {label}")
+        plot::write_frame_png(
+            &dir.join(format!("snapshot_point_{:03}.png", p.index)),
+            &format!(
+                "{}{label}{grey}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
+                plan.name,
+                s.cycle,
+                rec.run.seed,
+                labels::number(vmax, "m/s")
+            ),
+            &frame,
+        )?;
+    }
+    if let Some(t) = &rec.output.trajectory {
+        let discs = t.x_m.first().map_or(0, Vec::len);
+        let frame = plot::Frame {
+            width_d: l,
+            discs: vec![],
+            arrows: vec![],
+            paths: (0..discs)
+                .map(|k| {
+                    t.x_m
+                        .iter()
+                        .zip(&t.z_m)
+                        .map(|(x, z)| (x[k] / d, z[k] / d))
+                        .collect()
+                })
+                .collect(),
+            belt_z_d: t.belt_z_m.first().map(|b| b / d),
+            obstacle,
         };
-        // The obstacle in <d>, and the title's word for it.
-        let obstacle = rec.obstacle_m.map(|[x, z, o]| [x / d, z / d, 0.5 * o / d]);
-        let grey = obstacle.map_or(String::new(), |o| {
-            format!(
-                ", obstacle d_o = {} ⟨d⟩ in grey",
-                labels::number(2.0 * o[2], "")
-            )
-        });
-        if let Some(s) = rec.output.snapshots.last() {
-            let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
-            let n = s.x_m.len();
-            let vmax = (0..n).map(speed).fold(1e-12, f64::max);
-            // The fastest disc's arrow is ARROW_D long.
-            const ARROW_D: f64 = 1.5;
-            let frame = plot::Frame {
-                width_d: l,
-                discs: (0..n)
-                    .map(|k| {
-                        [
-                            s.x_m[k] / d,
-                            s.z_m[k] / d,
-                            0.5 * s.diameter_m[k] / d,
-                            speed(k),
-                        ]
-                    })
-                    .collect(),
-                arrows: (0..n)
-                    .map(|k| {
-                        [
-                            s.x_m[k] / d,
-                            s.z_m[k] / d,
-                            ARROW_D * s.vx_m_s[k] / vmax,
-                            ARROW_D * s.vz_m_s[k] / vmax,
-                        ]
-                    })
-                    .collect(),
-                paths: vec![],
-                belt_z_d: Some(s.belt_z_m / d),
-                obstacle,
-            };
-            plot::write_frame_png(
-                &dir.join(format!("snapshot_point_{:03}.png", p.index)),
-                &format!(
-                    "{}{label}{grey}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
-                    plan.name,
-                    s.cycle,
-                    rec.run.seed,
-                    labels::number(vmax, "m/s")
-                ),
-                &frame,
-            )?;
-        }
-        if let Some(t) = &rec.output.trajectory {
-            let discs = t.x_m.first().map_or(0, Vec::len);
-            let frame = plot::Frame {
-                width_d: l,
-                discs: vec![],
-                arrows: vec![],
-                paths: (0..discs)
-                    .map(|k| {
-                        t.x_m
-                            .iter()
-                            .zip(&t.z_m)
-                            .map(|(x, z)| (x[k] / d, z[k] / d))
-                            .collect()
-                    })
-                    .collect(),
-                belt_z_d: t.belt_z_m.first().map(|b| b / d),
-                obstacle,
-            };
-            plot::write_frame_png(
-                &dir.join(format!("trajectory_point_{:03}.png", p.index)),
-                &format!(
-                    "{}{label}{grey}\ntrajectories over one cycle, every {} steps, seed {}",
-                    plan.name, t.every_steps, rec.run.seed
-                ),
-                &frame,
-            )?;
-        }
+        plot::write_frame_png(
+            &dir.join(format!("trajectory_point_{:03}.png", p.index)),
+            &format!(
+                "{}{label}{grey}\ntrajectories over one cycle, every {} steps, seed {}",
+                plan.name, t.every_steps, rec.run.seed
+            ),
+            &frame,
+        )?;
     }
     Ok(())
 }
