@@ -33,9 +33,10 @@ fn title(plan: &Plan, panel: Option<&str>, what: &str) -> String {
 /// `profile_ux[_PANEL]` (one per panel, all points when the study names none), and each
 /// recorded point's `snapshot_point_NNN` and `trajectory_point_NNN`.
 ///
-/// The figures are drawn side by side on rayon's threads, the snapshot and trajectory pictures
-/// point by point: they are drawn after the runs, when the cores are free. A failed figure's
-/// error is returned after the others are drawn.
+/// The figures are drawn side by side on rayon's threads (after the runs, when the cores are
+/// free): the V_x and profile figures as one task, each point's snapshot and trajectory as
+/// another. An error is returned once every task has ended, so that one failed picture does
+/// not keep the other points' pictures from being drawn.
 pub fn study_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> {
     let (summary, pictures) = rayon::join(
         || vx_figure(dir, plan, stats).and_then(|()| profile_figures(dir, plan, stats)),
