@@ -275,8 +275,14 @@ fn profile_figures(dir: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()> 
     Ok(())
 }
 
+/// The widest cell a snapshot or trajectory picture draws whole (`<d>`): 18 px per `<d>` at
+/// the picture's width of 1100 px. A wider cell is drawn in a window this wide (the whole cell
+/// of N = 20000 discs on 2000 `<d>` gave discs of half a pixel, and SVGs of 7-8 MB).
+const WINDOW_D: f64 = 60.0;
+
 /// Snapshot and trajectory pictures of point `p` where its scene records them, from the
-/// point's first run with a record: `snapshot_point_NNN`, `trajectory_point_NNN`.
+/// point's first run with a record: `snapshot_point_NNN`, `trajectory_point_NNN`; a cell wider
+/// than [`WINDOW_D`] in a window of that width, which the title names.
 fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
     let Some(rec) = plan
         .runs
@@ -302,13 +308,24 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
             labels::number(2.0 * o[2], "")
         )
     });
+    // A cell wider than WINDOW_D is drawn in part, centred on the obstacle where there is one.
+    let window = (l > WINDOW_D).then(|| {
+        let a = obstacle.map_or(0.0, |o| o[0] - 0.5 * WINDOW_D);
+        (a, a + WINDOW_D)
+    });
+    let grey = match window {
+        Some((a, b)) => format!(
+            "{grey}; x from {} to {} of {} ⟨d⟩",
+            labels::number(a, ""),
+            labels::number(b, ""),
+            labels::number(l, "")
+        ),
+        None => grey,
+    };
     if let Some(s) = rec.output.snapshots.last() {
         let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
         let n = s.x_m.len();
-        let vmax = (0..n).map(speed).fold(1e-12, f64::max);
-        // The fastest disc's arrow is ARROW_D long.
-        const ARROW_D: f64 = 1.5;
-        let frame = plot::Frame {
+        let mut frame = plot::Frame {
             width_d: l,
             discs: (0..n)
                 .map(|k| {
@@ -320,20 +337,28 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
                     ]
                 })
                 .collect(),
-            arrows: (0..n)
-                .map(|k| {
-                    [
-                        s.x_m[k] / d,
-                        s.z_m[k] / d,
-                        ARROW_D * s.vx_m_s[k] / vmax,
-                        ARROW_D * s.vz_m_s[k] / vmax,
-                    ]
-                })
-                .collect(),
+            arrows: vec![],
             paths: vec![],
             belt_z_d: Some(s.belt_z_m / d),
             obstacle,
+            window_d: window,
         };
+        // The fastest disc drawn has an arrow ARROW_D long.
+        const ARROW_D: f64 = 1.5;
+        let vmax = (0..n)
+            .filter(|&k| frame.shows(frame.discs[k][0]))
+            .map(speed)
+            .fold(1e-12, f64::max);
+        frame.arrows = (0..n)
+            .map(|k| {
+                [
+                    s.x_m[k] / d,
+                    s.z_m[k] / d,
+                    ARROW_D * s.vx_m_s[k] / vmax,
+                    ARROW_D * s.vz_m_s[k] / vmax,
+                ]
+            })
+            .collect();
         plot::write_frame_png(
             &dir.join(format!("snapshot_point_{:03}.png", p.index)),
             &format!(
@@ -363,6 +388,7 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
                 .collect(),
             belt_z_d: t.belt_z_m.first().map(|b| b / d),
             obstacle,
+            window_d: window,
         };
         plot::write_frame_png(
             &dir.join(format!("trajectory_point_{:03}.png", p.index)),

@@ -26,11 +26,13 @@ const BOTTOM: u32 = 70;
 /// Width of the colour bar's strip (px), when the frame has discs.
 const BAR: u32 = 130;
 
-/// The picture's geometry: the periodic width, the height range drawn, and the canvas size.
+/// The picture's geometry: the periodic width, the ranges drawn, and the canvas size.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Layout {
     /// Periodic width L (`<d>`).
     pub l: f64,
+    /// The x range drawn, `[a, b)` (`<d>`): the frame's window, or the whole cell.
+    pub x: (f64, f64),
     /// Heights drawn (`<d>`).
     pub z: (f64, f64),
     /// Canvas (px).
@@ -39,20 +41,31 @@ pub(super) struct Layout {
     pub bar: bool,
 }
 
-/// The layout of `frame`: x spans `[0, L)`, z the discs, paths and belt with a margin of half a
-/// `<d>`, and the canvas is sized so that one `<d>` is as long on both axes.
+/// The layout of `frame`: x spans its window (or `[0, L)`), z the discs, paths and belt in it
+/// with a margin of half a `<d>`, and the canvas is sized so that one `<d>` is as long on both
+/// axes.
 pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
-    let l = if frame.width_d.is_finite() && frame.width_d > 0.0 {
-        frame.width_d
-    } else {
-        1.0
-    };
+    let (l, x) = (frame.period_d(), frame.x_range_d());
     let zs = frame
         .discs
         .iter()
+        .filter(|d| frame.shows(d[0]))
         .flat_map(|d| [d[1] - d[2], d[1] + d[2]])
-        .chain(frame.arrows.iter().map(|a| a[1] + a[3]))
-        .chain(frame.paths.iter().flatten().map(|p| p.1))
+        .chain(
+            frame
+                .arrows
+                .iter()
+                .filter(|a| frame.shows(a[0]))
+                .map(|a| a[1] + a[3]),
+        )
+        .chain(
+            frame
+                .paths
+                .iter()
+                .flatten()
+                .filter(|p| frame.shows(p.0))
+                .map(|p| p.1),
+        )
         .chain(
             frame
                 .obstacle
@@ -75,7 +88,7 @@ pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
         .map_or(lo, |b| b - 0.5);
     let z = (lo.min(below) - 0.3, hi + 0.3);
     let mut w = CELL_PX;
-    let mut h = w * (z.1 - z.0) / l;
+    let mut h = w * (z.1 - z.0) / (x.1 - x.0);
     if h > CELL_MAX_PX {
         w *= CELL_MAX_PX / h;
         h = CELL_MAX_PX;
@@ -85,6 +98,7 @@ pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
     let width = LEFT + w.round() as u32 + RIGHT + if bar { BAR } else { 0 };
     Layout {
         l,
+        x,
         z,
         size: (width, top(title) + h.round() as u32 + BOTTOM),
         bar,
@@ -139,7 +153,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         .margin_top(top(title))
         .x_label_area_size(BOTTOM - 10)
         .y_label_area_size(LEFT)
-        .build_cartesian_2d(0.0..l, lay.z.0..lay.z.1)
+        .build_cartesian_2d(lay.x.0..lay.x.1, lay.z.0..lay.z.1)
         .map_err(backend)?;
     chart
         .configure_mesh()
@@ -154,21 +168,28 @@ pub(super) fn draw<DB: DrawingBackend>(
         .draw()
         .map_err(backend)?;
     // Pixels per <d> on the x axis: the discs' radii.
-    let px_per_d = f64::from(chart.plotting_area().dim_in_pixel().0) / l;
+    let (a, b) = lay.x;
+    let px_per_d = f64::from(chart.plotting_area().dim_in_pixel().0) / (b - a);
     let speed_max = frame
         .discs
         .iter()
+        .filter(|d| frame.shows(d[0]))
         .map(|d| d[3])
         .filter(|v| v.is_finite())
         .fold(0.0, f64::max);
-    let wrap = |x: f64| x.rem_euclid(l);
-    // Trajectories: broken where a path wraps through the periodic boundary.
+    let wrap = |x: f64| frame.wrap_d(x);
+    // Trajectories: broken where a path wraps through the periodic boundary or leaves the
+    // range drawn.
     for (i, p) in frame.paths.iter().enumerate() {
         let col = style::colour(i).mix(0.85);
         let mut seg: Vec<(f64, f64)> = vec![];
         let mut segs = vec![];
         for &(x, z) in p {
             let x = wrap(x);
+            if x >= b {
+                segs.push(std::mem::take(&mut seg));
+                continue;
+            }
             if let Some(&(px, _)) = seg.last() {
                 if (x - px).abs() > 0.5 * l {
                     segs.push(std::mem::take(&mut seg));
@@ -184,7 +205,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         }
     }
     // The obstacle under the discs, to scale: grey, with the discs' outline.
-    if let Some([x, z, r]) = frame.obstacle {
+    if let Some([x, z, r]) = frame.obstacle.filter(|o| frame.shows(o[0])) {
         let r = (r * px_per_d).max(1.0);
         chart
             .draw_series([
@@ -195,20 +216,21 @@ pub(super) fn draw<DB: DrawingBackend>(
     }
     // Discs to scale, coloured by speed, with a thin outline.
     let t = |v: f64| if speed_max > 0.0 { v / speed_max } else { 0.0 };
+    let discs = || frame.discs.iter().filter(|d| frame.shows(d[0]));
     chart
-        .draw_series(frame.discs.iter().map(|d| {
+        .draw_series(discs().map(|d| {
             let r = (d[2] * px_per_d).max(1.0);
             Circle::new((wrap(d[0]), d[1]), r, style::viridis(t(d[3])).filled())
         }))
         .map_err(backend)?;
     chart
-        .draw_series(frame.discs.iter().map(|d| {
+        .draw_series(discs().map(|d| {
             let r = (d[2] * px_per_d).max(1.0);
             Circle::new((wrap(d[0]), d[1]), r, style::OUTLINE.stroke_width(1))
         }))
         .map_err(backend)?;
     // Velocity arrows: a shaft and a head of 0.3 <d> at ±25 degrees.
-    for a in &frame.arrows {
+    for a in frame.arrows.iter().filter(|a| frame.shows(a[0])) {
         let (x0, z0) = (wrap(a[0]), a[1]);
         let len = a[2].hypot(a[3]);
         if len.is_nan() || len <= 0.05 {
@@ -229,17 +251,17 @@ pub(super) fn draw<DB: DrawingBackend>(
             .map_err(backend)?;
     }
     // The belt.
-    if let Some(b) = frame.belt_z_d.filter(|b| b.is_finite()) {
+    if let Some(belt) = frame.belt_z_d.filter(|b| b.is_finite()) {
         chart
             .draw_series([PathElement::new(
-                vec![(0.0, b), (l, b)],
+                vec![(a, belt), (b, belt)],
                 RGBColor(90, 90, 90).stroke_width(3),
             )])
             .map_err(backend)?;
         chart
             .draw_series([Text::new(
                 "belt",
-                (0.01 * l, b - 0.08),
+                (a + 0.01 * (b - a), belt - 0.08),
                 style::text(style::TICK_PX)
                     .color(&RGBColor(90, 90, 90))
                     .pos(Pos::new(HPos::Left, VPos::Top)),
@@ -341,6 +363,56 @@ mod tests {
                 (fill != "none").then_some((r, fill))
             })
             .collect()
+    }
+
+    /// A wide cell drawn in a window of 60 `<d>`: only the discs whose x falls in the window,
+    /// moved by whole periods into it, at the scale and on the canvas of a cell 60 `<d>` wide.
+    #[test]
+    fn a_wide_cell_is_drawn_in_its_window() {
+        let disc = |x: f64, r: f64| [x, 5.0, r, 0.1];
+        // 30 <d> up, in both windows: a canvas taller than its least height.
+        let high = [20.0, 30.0, 0.2, 0.1];
+        let wide = |window| Frame {
+            width_d: 2000.0,
+            // In [0, 60); past it; in [-30, 30) once moved by a period.
+            discs: vec![disc(10.0, 0.5), disc(70.0, 0.6), disc(1990.0, 0.7), high],
+            belt_z_d: Some(0.0),
+            window_d: window,
+            ..Frame::default()
+        };
+        let narrow = Frame {
+            width_d: 60.0,
+            discs: vec![disc(10.0, 0.5), high],
+            belt_z_d: Some(0.0),
+            ..Frame::default()
+        };
+        let radii = |f: &Frame| {
+            let mut r: Vec<f64> = filled_circles(&svg(f)).iter().map(|c| c.0).collect();
+            r.sort_by(f64::total_cmp);
+            r
+        };
+        let from_0 = wide(Some((0.0, 60.0)));
+        assert_eq!(layout(&from_0, "t").size, layout(&narrow, "t").size);
+        assert_eq!(radii(&from_0), radii(&narrow));
+        // 18 px per <d>: a disc of radius 0.5 <d> is drawn with a radius of 9 px.
+        assert!(
+            (radii(&narrow)[1] - 9.0).abs() <= 1.0,
+            "{:?}",
+            radii(&narrow)
+        );
+        assert!(layout(&narrow, "t").size.1 > 500);
+        let centred = radii(&wide(Some((-30.0, 30.0))));
+        assert_eq!(centred.len(), 3, "{centred:?}");
+        assert!(
+            centred[2] > 1.3 * centred[1],
+            "the disc at 1990 is drawn: {centred:?}"
+        );
+        // No window, or one wider than the cell: the whole cell, every disc.
+        assert_eq!(radii(&wide(None)).len(), 4);
+        assert_eq!(radii(&wide(Some((0.0, 3000.0)))).len(), 4);
+        // Whole periods away: 2010 and -1950 <d> are 10 and 50; -1940 is 60, past the end.
+        assert!(from_0.shows(2010.0) && from_0.shows(-1950.0));
+        assert!(!from_0.shows(60.0) && !from_0.shows(-1940.0));
     }
 
     #[test]

@@ -83,7 +83,7 @@ pub struct Frame {
     /// Periodic width L (`<d>`): x is drawn in `[0, L)`.
     pub width_d: f64,
     /// Discs: centre x, centre z, radius (`<d>`), and speed (m/s), which colours the disc
-    /// (0 to the frame's largest speed, shown on a colour bar).
+    /// (0 to the largest speed of the discs drawn, shown on a colour bar).
     pub discs: Vec<[f64; 4]>,
     /// Arrows: start x, z and extent dx, dz (`<d>`).
     pub arrows: Vec<[f64; 4]>,
@@ -93,6 +93,42 @@ pub struct Frame {
     pub belt_z_d: Option<f64>,
     /// The fixed obstacle, if any: centre x, z and radius (`<d>`), drawn as a grey disc.
     pub obstacle: Option<[f64; 3]>,
+    /// The part of the cell drawn, x in `[a, b)` (`<d>`, `0 < b - a <= L`; `a` may be
+    /// negative, the cell being periodic), with the discs, arrows and path points whose x falls
+    /// in it; `None` (the default): the whole cell, `[0, L)`.
+    pub window_d: Option<(f64, f64)>,
+}
+
+impl Frame {
+    /// The periodic width drawn with (`<d>`): [`Frame::width_d`], 1 where that is not a
+    /// positive number.
+    pub fn period_d(&self) -> f64 {
+        if self.width_d.is_finite() && self.width_d > 0.0 {
+            self.width_d
+        } else {
+            1.0
+        }
+    }
+
+    /// The x range drawn, `[a, b)` (`<d>`): the window where it is a valid one, else the
+    /// whole cell `[0, L)`.
+    pub fn x_range_d(&self) -> (f64, f64) {
+        let l = self.period_d();
+        self.window_d
+            .filter(|&(a, b)| a.is_finite() && b > a && b - a <= l)
+            .unwrap_or((0.0, l))
+    }
+
+    /// `x` (`<d>`) moved by whole periods into `[a, a + L)`, `a` the start of the range drawn.
+    pub fn wrap_d(&self, x: f64) -> f64 {
+        let a = self.x_range_d().0;
+        a + (x - a).rem_euclid(self.period_d())
+    }
+
+    /// Whether a point at `x` (`<d>`) falls in the range drawn.
+    pub fn shows(&self, x: f64) -> bool {
+        self.wrap_d(x) < self.x_range_d().1
+    }
 }
 
 /// Draw `frame` with equal scales on both axes, on a canvas of the cell's aspect, under
