@@ -6,15 +6,15 @@
 //! `correct` pass fed with the new `r_2` target `a dt^2 / 2`. The per-element functions below
 //! are the single source of truth: the array loops of the kernel and the linear stability
 //! analysis of [`crate::stability`] both call them. The one loop written out in explicit
-//! vectors (Gear 6 at AVX2, `integrator/avx2.rs`) does their operations in their order, and
-//! the test of every vector width compares its bits with theirs.
+//! vectors (Gear 6 at AVX2 and AVX-512, `integrator/wide.rs`) does their operations in their
+//! order, and the test of every vector width compares its bits with theirs.
 
 use crate::column::Column;
 use crate::model::Scheme;
 use crate::vectors::Vectors;
 
 #[cfg(target_arch = "x86_64")]
-mod avx2;
+mod wide;
 
 /// Gear 6-value corrector coefficients for second-order equations with velocity-dependent
 /// forces (Allen & Tildesley, table E.1).
@@ -245,28 +245,43 @@ fn pass_axis<S: SchemeKind>(
 }
 
 /// The corrector and the predictor of one axis of one block in explicit vectors, where there
-/// is a loop for the width and the scheme (AVX2, Gear 6: `integrator/avx2.rs`) and the CPU runs
-/// it: its whole vectors of discs, the same operations as [`pass_axis`]'s, the moves kept in
+/// is a loop for the width and the scheme (AVX2 or AVX-512, Gear 6: `integrator/wide.rs`) and
+/// the CPU runs it: its whole vectors of discs, the same operations as [`pass_axis`]'s, the moves kept in
 /// or tested with `dx2` as [`block_axis`] does. Returns the number of discs done (0 where there
 /// is no such loop) and, where `TEST`, whether one of them moved past its `bound` (or is not
 /// finite).
 #[inline(always)]
 fn explicit_axis<S: SchemeKind, const TEST: bool>(
     vectors: Vectors,
-    r: [&mut [f64]; 6],
-    correct: (&[f64], &[f64], Option<f64>),
-    reference: &[f64],
-    dx2: &mut [f64],
-    bound: &[f64],
+    block: AxisBlock<'_>,
 ) -> (usize, bool) {
     #[cfg(target_arch = "x86_64")]
-    if S::VALUES == 6 && vectors == Vectors::Avx2 && vectors.runs() {
-        // SAFETY: the CPU runs AVX2 (`Vectors::runs`).
+    if S::VALUES == 6 && vectors.runs() {
+        // SAFETY (both): the CPU runs the width (`Vectors::runs`).
         #[allow(unsafe_code)]
-        return unsafe { avx2::correct_predict::<TEST>(r, correct, reference, dx2, bound) };
+        match vectors {
+            Vectors::Avx2 => return unsafe { wide::correct_predict_avx2::<TEST>(block) },
+            Vectors::Avx512 => return unsafe { wide::correct_predict_avx512::<TEST>(block) },
+            Vectors::Baseline => {}
+        }
     }
-    let _ = (vectors, r, correct, reference, dx2, bound);
+    let _ = (vectors, block);
     (0, false)
+}
+
+/// One axis of one block as [`explicit_axis`] hands it to an explicit loop (every slice at
+/// least the block's length).
+struct AxisBlock<'a> {
+    /// The scaled derivatives `r_0 .. r_5` (m).
+    r: [&'a mut [f64]; 6],
+    /// The corrector's force per `<m>`, `dt^2 / (2 m)` (s^2) and the target's bias (m).
+    correct: (&'a [f64], &'a [f64], Option<f64>),
+    /// The positions at the list's build (m).
+    reference: &'a [f64],
+    /// The squared moves (m^2): kept along x, added to along z.
+    dx2: &'a mut [f64],
+    /// The discs' bounds on the squared move (m^2), read along z.
+    bound: &'a [f64],
 }
 
 /// One pass over both axes: per disc, the corrector if `correct` is given, then the predictor
@@ -349,7 +364,14 @@ fn block_axis<S: SchemeKind, const TEST: bool>(
     let (mut done, mut moved) = (0, false);
     if let (Some(c), Some(reference)) = (correct, reference) {
         let rows = [&mut *r0, &mut *r1, &mut *r2, &mut *r3, &mut *r4, &mut *r5];
-        (done, moved) = explicit_axis::<S, TEST>(vectors, rows, c, reference, &mut *dx2, bound);
+        let block = AxisBlock {
+            r: rows,
+            correct: c,
+            reference,
+            dx2: &mut *dx2,
+            bound,
+        };
+        (done, moved) = explicit_axis::<S, TEST>(vectors, block);
     }
     pass_axis::<S>(
         [
@@ -430,8 +452,8 @@ pub fn correct_both<S: SchemeKind>(
 /// than the cache pays for): per disc exactly [`correct_both`] then [`predict_both`], so the
 /// same bits. Returns whether some disc's predicted centre moved farther than
 /// its own `sqrt(drift_sq[i])` from its reference, as [`predict_both`] does. `vectors` is the width
-/// the caller runs at: at AVX2 with Gear 6 the pass is the explicit one of `integrator/avx2.rs`
-/// (the same bits again).
+/// the caller runs at: at AVX2 and AVX-512 with Gear 6 the pass is the explicit one of
+/// `integrator/wide.rs` (the same bits again).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn correct_predict_both<S: SchemeKind>(

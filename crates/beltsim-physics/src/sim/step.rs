@@ -10,16 +10,18 @@
 //! the same operations in the same order and gives the same bits (a test runs each width the
 //! CPU has and compares).
 //!
-//! At the AVX-512 width three loops are written out in explicit vectors, because the compiler
-//! cannot vectorise them: the force loop's pairs and belt contacts (`forces/avx512.rs`: the
-//! touching pairs are compressed into a list, then evaluated eight at a time, their forces
-//! added in list order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs
-//! of two cells tested together). They too do the scalar loops' operations in their order, and
+//! At the AVX-512 width four loops are written out in explicit vectors: the fused Gear 6
+//! corrector-predictor pass (`integrator/wide.rs`, the AVX2 width's loop at eight lanes: the
+//! kernel at N = 200 1.07x as fast as with the compiler's loop), and three that the compiler
+//! cannot vectorise: the force loop's pairs and belt contacts (`forces/avx512.rs`: the touching
+//! pairs are compressed into a list, then evaluated eight at a time, their forces added in
+//! list order) and the list build's search (`neighbors/avx512.rs`: the candidate pairs of two
+//! cells tested together). They too do the scalar loops' operations in their order, and
 //! the same test covers them. On AMD CPUs the AVX-512 step loop takes the AVX2 pair loop
 //! ([`Vectors::pair_width`]), which is faster there. At the AVX2 width the force loop's pairs
 //! and belt contacts and the list search are written out too, at four lanes (`forces/avx2.rs`,
 //! `neighbors/avx2.rs`), and so is the fused Gear 6 corrector-predictor pass
-//! (`integrator/avx2.rs`).
+//! (`integrator/wide.rs`).
 
 use super::Simulation;
 use crate::error::{Abort, AbortKind};
