@@ -246,10 +246,10 @@ fn pass_axis<S: SchemeKind>(
 
 /// The corrector and the predictor of one axis of one block in explicit vectors, where there
 /// is a loop for the width and the scheme (AVX2 or AVX-512, Gear 6: `integrator/wide.rs`) and
-/// the CPU runs it: its whole vectors of discs, the same operations as [`pass_axis`]'s, the moves kept in
-/// or tested with `dx2` as [`block_axis`] does. Returns the number of discs done (0 where there
-/// is no such loop) and, where `TEST`, whether one of them moved past its `bound` (or is not
-/// finite).
+/// the CPU runs it: its whole vectors of discs, the same operations as [`pass_axis`]'s, the
+/// moves kept in or tested with `dx2` as [`block_axis`] does. Returns the number of discs done
+/// (0 where there is no such loop) and, where `TEST`, whether one of them moved past its bound
+/// (or is not finite).
 #[inline(always)]
 fn explicit_axis<S: SchemeKind, const TEST: bool>(
     vectors: Vectors,
@@ -271,6 +271,7 @@ fn explicit_axis<S: SchemeKind, const TEST: bool>(
 
 /// One axis of one block as [`explicit_axis`] hands it to an explicit loop (every slice at
 /// least the block's length).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 struct AxisBlock<'a> {
     /// The scaled derivatives `r_0 .. r_5` (m).
     r: [&'a mut [f64]; 6],

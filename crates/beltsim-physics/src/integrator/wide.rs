@@ -151,6 +151,8 @@ struct Coefficients<W: Width> {
 }
 
 impl<W: Width> Coefficients<W> {
+    /// Every constant in every lane.
+    ///
     /// # Safety
     /// The CPU runs the width.
     #[inline(always)]
