@@ -313,15 +313,14 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
         let a = obstacle.map_or(0.0, |o| o[0] - 0.5 * WINDOW_D);
         (a, a + WINDOW_D)
     });
-    let grey = match window {
-        Some((a, b)) => format!(
-            "{grey}; x from {} to {} of {} ⟨d⟩",
+    let part = window.map_or(String::new(), |(a, b)| {
+        format!(
+            "; x from {} to {} of {} ⟨d⟩",
             labels::number(a, ""),
             labels::number(b, ""),
             labels::number(l, "")
-        ),
-        None => grey,
-    };
+        )
+    });
     if let Some(s) = rec.output.snapshots.last() {
         let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
         let n = s.x_m.len();
@@ -345,8 +344,9 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
         };
         // The fastest disc drawn has an arrow ARROW_D long.
         const ARROW_D: f64 = 1.5;
+        let view = frame.view();
         let vmax = (0..n)
-            .filter(|&k| frame.shows(frame.discs[k][0]))
+            .filter(|&k| view.shows(frame.discs[k][0]))
             .map(speed)
             .fold(1e-12, f64::max);
         frame.arrows = (0..n)
@@ -362,7 +362,7 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
         plot::write_frame_png(
             &dir.join(format!("snapshot_point_{:03}.png", p.index)),
             &format!(
-                "{}{label}{grey}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
+                "{}{label}{grey}{part}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
                 plan.name,
                 s.cycle,
                 rec.run.seed,
@@ -393,7 +393,7 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
         plot::write_frame_png(
             &dir.join(format!("trajectory_point_{:03}.png", p.index)),
             &format!(
-                "{}{label}{grey}\ntrajectories over one cycle, every {} steps, seed {}",
+                "{}{label}{grey}{part}\ntrajectories over one cycle, every {} steps, seed {}",
                 plan.name, t.every_steps, rec.run.seed
             ),
             &frame,

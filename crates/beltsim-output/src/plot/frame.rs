@@ -9,7 +9,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::chart::{backend, tick};
 use super::style;
-use super::Frame;
+use super::{Frame, View};
 
 /// Width of the cell on a PNG (px).
 const CELL_PX: f64 = 1100.0;
@@ -29,10 +29,8 @@ const BAR: u32 = 130;
 /// The picture's geometry: the periodic width, the ranges drawn, and the canvas size.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Layout {
-    /// Periodic width L (`<d>`).
-    pub l: f64,
-    /// The x range drawn, `[a, b)` (`<d>`): the frame's window, or the whole cell.
-    pub x: (f64, f64),
+    /// The period and the x range drawn: the frame's window, or the whole cell.
+    pub view: View,
     /// Heights drawn (`<d>`).
     pub z: (f64, f64),
     /// Canvas (px).
@@ -45,17 +43,17 @@ pub(super) struct Layout {
 /// with a margin of half a `<d>`, and the canvas is sized so that one `<d>` is as long on both
 /// axes.
 pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
-    let (l, x) = (frame.period_d(), frame.x_range_d());
+    let view = frame.view();
     let zs = frame
         .discs
         .iter()
-        .filter(|d| frame.shows(d[0]))
+        .filter(|d| view.shows(d[0]))
         .flat_map(|d| [d[1] - d[2], d[1] + d[2]])
         .chain(
             frame
                 .arrows
                 .iter()
-                .filter(|a| frame.shows(a[0]))
+                .filter(|a| view.shows(a[0]))
                 .map(|a| a[1] + a[3]),
         )
         .chain(
@@ -63,7 +61,7 @@ pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
                 .paths
                 .iter()
                 .flatten()
-                .filter(|p| frame.shows(p.0))
+                .filter(|p| view.shows(p.0))
                 .map(|p| p.1),
         )
         .chain(
@@ -88,7 +86,7 @@ pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
         .map_or(lo, |b| b - 0.5);
     let z = (lo.min(below) - 0.3, hi + 0.3);
     let mut w = CELL_PX;
-    let mut h = w * (z.1 - z.0) / (x.1 - x.0);
+    let mut h = w * (z.1 - z.0) / (view.b - view.a);
     if h > CELL_MAX_PX {
         w *= CELL_MAX_PX / h;
         h = CELL_MAX_PX;
@@ -97,8 +95,7 @@ pub(super) fn layout(frame: &Frame, title: &str) -> Layout {
     let bar = !frame.discs.is_empty();
     let width = LEFT + w.round() as u32 + RIGHT + if bar { BAR } else { 0 };
     Layout {
-        l,
-        x,
+        view,
         z,
         size: (width, top(title) + h.round() as u32 + BOTTOM),
         bar,
@@ -125,7 +122,11 @@ pub(super) fn draw<DB: DrawingBackend>(
     } else {
         (root.clone(), None)
     };
-    let l = lay.l;
+    let View {
+        l,
+        a: start,
+        b: end,
+    } = lay.view;
     let width = main.dim_in_pixel().0;
     let room = f64::from(width.saturating_sub(24));
     for (i, line) in title.lines().enumerate() {
@@ -153,7 +154,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         .margin_top(top(title))
         .x_label_area_size(BOTTOM - 10)
         .y_label_area_size(LEFT)
-        .build_cartesian_2d(lay.x.0..lay.x.1, lay.z.0..lay.z.1)
+        .build_cartesian_2d(start..end, lay.z.0..lay.z.1)
         .map_err(backend)?;
     chart
         .configure_mesh()
@@ -168,16 +169,15 @@ pub(super) fn draw<DB: DrawingBackend>(
         .draw()
         .map_err(backend)?;
     // Pixels per <d> on the x axis: the discs' radii.
-    let (a, b) = lay.x;
-    let px_per_d = f64::from(chart.plotting_area().dim_in_pixel().0) / (b - a);
+    let px_per_d = f64::from(chart.plotting_area().dim_in_pixel().0) / (end - start);
     let speed_max = frame
         .discs
         .iter()
-        .filter(|d| frame.shows(d[0]))
+        .filter(|d| lay.view.shows(d[0]))
         .map(|d| d[3])
         .filter(|v| v.is_finite())
         .fold(0.0, f64::max);
-    let wrap = |x: f64| frame.wrap_d(x);
+    let wrap = |x: f64| lay.view.wrap(x);
     // Trajectories: broken where a path wraps through the periodic boundary or leaves the
     // range drawn.
     for (i, p) in frame.paths.iter().enumerate() {
@@ -186,7 +186,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         let mut segs = vec![];
         for &(x, z) in p {
             let x = wrap(x);
-            if x >= b {
+            if x >= end {
                 segs.push(std::mem::take(&mut seg));
                 continue;
             }
@@ -205,7 +205,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         }
     }
     // The obstacle under the discs, to scale: grey, with the discs' outline.
-    if let Some([x, z, r]) = frame.obstacle.filter(|o| frame.shows(o[0])) {
+    if let Some([x, z, r]) = frame.obstacle.filter(|o| lay.view.shows(o[0])) {
         let r = (r * px_per_d).max(1.0);
         chart
             .draw_series([
@@ -216,7 +216,7 @@ pub(super) fn draw<DB: DrawingBackend>(
     }
     // Discs to scale, coloured by speed, with a thin outline.
     let t = |v: f64| if speed_max > 0.0 { v / speed_max } else { 0.0 };
-    let discs = || frame.discs.iter().filter(|d| frame.shows(d[0]));
+    let discs = || frame.discs.iter().filter(|d| lay.view.shows(d[0]));
     chart
         .draw_series(discs().map(|d| {
             let r = (d[2] * px_per_d).max(1.0);
@@ -230,7 +230,7 @@ pub(super) fn draw<DB: DrawingBackend>(
         }))
         .map_err(backend)?;
     // Velocity arrows: a shaft and a head of 0.3 <d> at ±25 degrees.
-    for a in frame.arrows.iter().filter(|a| frame.shows(a[0])) {
+    for a in frame.arrows.iter().filter(|a| lay.view.shows(a[0])) {
         let (x0, z0) = (wrap(a[0]), a[1]);
         let len = a[2].hypot(a[3]);
         if len.is_nan() || len <= 0.05 {
@@ -254,14 +254,14 @@ pub(super) fn draw<DB: DrawingBackend>(
     if let Some(belt) = frame.belt_z_d.filter(|b| b.is_finite()) {
         chart
             .draw_series([PathElement::new(
-                vec![(a, belt), (b, belt)],
+                vec![(start, belt), (end, belt)],
                 RGBColor(90, 90, 90).stroke_width(3),
             )])
             .map_err(backend)?;
         chart
             .draw_series([Text::new(
                 "belt",
-                (a + 0.01 * (b - a), belt - 0.08),
+                (start + 0.01 * (end - start), belt - 0.08),
                 style::text(style::TICK_PX)
                     .color(&RGBColor(90, 90, 90))
                     .pos(Pos::new(HPos::Left, VPos::Top)),
@@ -411,8 +411,9 @@ mod tests {
         assert_eq!(radii(&wide(None)).len(), 4);
         assert_eq!(radii(&wide(Some((0.0, 3000.0)))).len(), 4);
         // Whole periods away: 2010 and -1950 <d> are 10 and 50; -1940 is 60, past the end.
-        assert!(from_0.shows(2010.0) && from_0.shows(-1950.0));
-        assert!(!from_0.shows(60.0) && !from_0.shows(-1940.0));
+        let view = from_0.view();
+        assert!(view.shows(2010.0) && view.shows(-1950.0));
+        assert!(!view.shows(60.0) && !view.shows(-1940.0));
     }
 
     #[test]

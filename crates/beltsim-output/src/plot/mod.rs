@@ -80,7 +80,7 @@ pub fn write_png_over(
 /// velocity arrows and paths (trajectories), with the belt as a line.
 #[derive(Clone, Debug, Default)]
 pub struct Frame {
-    /// Periodic width L (`<d>`): x is drawn in `[0, L)`.
+    /// Periodic width L (`<d>`): x is drawn in `[0, L)`, or in [`Frame::window_d`].
     pub width_d: f64,
     /// Discs: centre x, centre z, radius (`<d>`), and speed (m/s), which colours the disc
     /// (0 to the largest speed of the discs drawn, shown on a colour bar).
@@ -100,34 +100,42 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// The periodic width drawn with (`<d>`): [`Frame::width_d`], 1 where that is not a
-    /// positive number.
-    pub fn period_d(&self) -> f64 {
-        if self.width_d.is_finite() && self.width_d > 0.0 {
+    /// The part of the cell this frame draws: its window where that is a valid one, else the
+    /// whole cell `[0, L)`; `L` is [`Frame::width_d`], 1 where that is not a positive number.
+    pub fn view(&self) -> View {
+        let l = if self.width_d.is_finite() && self.width_d > 0.0 {
             self.width_d
         } else {
             1.0
-        }
-    }
-
-    /// The x range drawn, `[a, b)` (`<d>`): the window where it is a valid one, else the
-    /// whole cell `[0, L)`.
-    pub fn x_range_d(&self) -> (f64, f64) {
-        let l = self.period_d();
-        self.window_d
+        };
+        let (a, b) = self
+            .window_d
             .filter(|&(a, b)| a.is_finite() && b > a && b - a <= l)
-            .unwrap_or((0.0, l))
+            .unwrap_or((0.0, l));
+        View { l, a, b }
     }
+}
 
-    /// `x` (`<d>`) moved by whole periods into `[a, a + L)`, `a` the start of the range drawn.
-    pub fn wrap_d(&self, x: f64) -> f64 {
-        let a = self.x_range_d().0;
-        a + (x - a).rem_euclid(self.period_d())
+/// The part of a periodic cell a picture draws, x in `[a, b)` (`<d>`), `b - a <= l`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    /// Periodic width L (`<d>`).
+    pub l: f64,
+    /// Start of the range drawn (`<d>`).
+    pub a: f64,
+    /// End of the range drawn (`<d>`).
+    pub b: f64,
+}
+
+impl View {
+    /// `x` (`<d>`) moved by whole periods into `[a, a + L)`.
+    pub fn wrap(&self, x: f64) -> f64 {
+        self.a + (x - self.a).rem_euclid(self.l)
     }
 
     /// Whether a point at `x` (`<d>`) falls in the range drawn.
     pub fn shows(&self, x: f64) -> bool {
-        self.wrap_d(x) < self.x_range_d().1
+        self.wrap(x) < self.b
     }
 }
 
