@@ -236,7 +236,7 @@ unsafe fn correct_predict<W: Width, const TEST: bool>(block: AxisBlock<'_>) -> (
 }
 
 /// [`correct_predict`] with the kind of move (`TEST`) and whether the target has a bias, over
-/// `n` discs; `drift` is the buffer of `dx^2` and the discs' bounds (m^2).
+/// `n` discs; `(dx2, bound)` are the buffer of `dx^2` and the discs' bounds (m^2).
 ///
 /// # Safety
 /// The CPU runs the width; every slice and the arrays behind `p` hold at least `n` values.
