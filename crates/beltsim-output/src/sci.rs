@@ -2,22 +2,23 @@
 //! a fraction of its cost: a series file holds tens of thousands of numbers, and the standard
 //! formatter's exact mode (about 220 ns a number here) was most of a short run's writing.
 //!
-//! The digits come from one division in floating point: `q`, the nearest integer to
-//! `|v| / 10^(e - decimals)` with `e` the power of ten of `v`'s first digit, is the
+//! The digits come from one multiplication in floating point: `q`, the nearest integer to
+//! `|v| 10^(decimals - e)` with `e` the power of ten of `v`'s first digit, is the
 //! `decimals + 1` digits of the text. The power of ten is the f64 nearest to it (a table read
-//! from decimal text), so the quotient is within 2 units in its last place of the exact one,
-//! less than 4e-6 for a quotient below 2^34 (`decimals` up to 9). Where the quotient's fraction
-//! is farther than 1e-3 from one half, and the quotient farther than 1e-3 from the ends of its
+//! from decimal text), so the product is within 2 units in its last place of the exact one,
+//! less than 4e-6 for a product below 2^34 (`decimals` up to 9). Where the product's fraction
+//! is farther than 1e-3 from one half, and the product farther than 1e-3 from the ends of its
 //! range, its nearest integer is the exact value's, which is what the standard formatter
 //! writes. Otherwise (one number in about five hundred), for zero, non-finite numbers and those
-//! below about 1e-290 (whose power of ten would be subnormal, and less precise), and for more
-//! than 9 decimals, the standard formatter writes the text. The test compares the two texts on
-//! about two million numbers of every kind, ties and their neighbours among them.
+//! below about 1e-291 (whose power of ten would be past the table's 10^300), and for more than
+//! 9 decimals, the standard formatter writes the text. The digits of `q` are written two at a
+//! time, from a table. The test compares the two texts on about two million numbers of every
+//! kind, ties and their neighbours among them, at 0 to 3, 9 and 10 decimals.
 
 use std::fmt::{self, Write};
 use std::sync::OnceLock;
 
-/// The most decimals [`write_sci`] rounds itself (the quotient stays below 2^34); more go to
+/// The most decimals [`write_sci`] rounds itself (the product stays below 2^34); more go to
 /// the standard formatter.
 const MAX_DECIMALS: usize = 9;
 
@@ -25,11 +26,11 @@ const MAX_DECIMALS: usize = 9;
 const EXACT_POW10: [f64; MAX_DECIMALS + 2] =
     [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
 
-/// How close (in units of the last digit) the quotient may come to a tie or to its range's
-/// ends before the standard formatter decides: far above the quotient's error (4e-6).
+/// How close (in units of the last digit) the product may come to a tie or to its range's
+/// ends before the standard formatter decides: far above the product's error (4e-6).
 const MARGIN: f64 = 1e-3;
 
-/// Powers of ten whose quotients stay exact to the bound above: 10^k for |k| <= `POWERS`, so
+/// Powers of ten whose products stay exact to the bound above: 10^k for |k| <= `POWERS`, so
 /// that every power is a normal f64 (a subnormal one would be less precise).
 const POWERS: i32 = 300;
 
@@ -45,6 +46,18 @@ fn pow10(k: i32) -> Option<f64> {
     let at = usize::try_from(k.checked_add(POWERS)?).ok()?;
     table.get(at).copied().filter(|p| p.is_normal())
 }
+
+/// The two digits of 0 to 99, in turn: `PAIRS[2 k..2 k + 2]` is the text of `k`, `"07"` for 7.
+const PAIRS: [u8; 200] = {
+    let mut t = [0u8; 200];
+    let mut k = 0;
+    while k < 100 {
+        t[2 * k] = b'0' + (k / 10) as u8;
+        t[2 * k + 1] = b'0' + (k % 10) as u8;
+        k += 1;
+    }
+    t
+};
 
 /// The longest text [`sci_text`] gives: a sign, `MAX_DECIMALS + 1` digits, the point, "e", the
 /// exponent's sign and its three digits.
@@ -72,44 +85,84 @@ impl SciText {
 /// The text of `format!("{v:.decimals$e}")` (`-1.234567890e-3`, `2.500e0`) where this module
 /// decides it, `None` where the standard formatter must write it (see the module).
 pub fn sci_text(v: f64, decimals: usize) -> Option<SciText> {
-    let (q, exponent) = digits(v, decimals)?;
-    // The text in one piece: sign, digits, point, "e", the exponent (at most 3 digits).
     let mut t = SciText {
         bytes: [0; TEXT_MAX],
         len: 0,
     };
-    let mut put = |b: u8| {
-        t.bytes[t.len] = b;
-        t.len += 1;
-    };
-    if v < 0.0 {
-        put(b'-');
-    }
-    // The digits, last first (a division by the constant 10 is a multiplication).
-    let mut figures = [0u8; MAX_DECIMALS + 1];
-    let mut rest = q;
-    for f in figures[..=decimals].iter_mut().rev() {
-        *f = b'0' + (rest % 10) as u8;
-        rest /= 10;
-    }
-    put(figures[0]);
-    if decimals > 0 {
-        put(b'.');
-        for &f in &figures[1..=decimals] {
-            put(f);
-        }
-    }
-    put(b'e');
-    if exponent < 0 {
-        put(b'-');
-    }
-    let e = exponent.unsigned_abs();
-    for (place, shown) in [(100, e >= 100), (10, e >= 10), (1, true)] {
-        if shown {
-            put(b'0' + (e / place % 10) as u8);
-        }
-    }
+    t.len = sci_into(&mut t.bytes, v, decimals)?;
     Some(t)
+}
+
+/// Append the text of `format!("{v:.decimals$e}")` to `out` ([`sci_text`], or the standard
+/// formatter). The text is written in place at the end of `out`: built on the stack and
+/// copied, its bytes would be read back in one wide load right after their narrow stores,
+/// which stalls the load (a third of the time a number took).
+pub fn push_sci(out: &mut Vec<u8>, v: f64, decimals: usize) {
+    let start = out.len();
+    out.resize(start + TEXT_MAX, 0);
+    let written = out[start..]
+        .first_chunk_mut::<TEXT_MAX>()
+        .and_then(|tail| sci_into(tail, v, decimals));
+    match written {
+        Some(len) => out.truncate(start + len),
+        None => {
+            out.truncate(start);
+            out.extend_from_slice(format!("{v:.decimals$e}").as_bytes());
+        }
+    }
+}
+
+/// Write the text of [`sci_text`] into `b` and give its length; `None` (and `b` in any state)
+/// where the standard formatter must write it.
+fn sci_into(b: &mut [u8; TEXT_MAX], v: f64, decimals: usize) -> Option<usize> {
+    let (q, exponent) = digits(v, decimals)?;
+    // The digits, last two first ([`PAIRS`]), from two halves of at most five digits each,
+    // which run side by side; `q` has `decimals + 1` digits, at most ten.
+    // The first ten places of `figures` hold the digits (zeros ahead of them), the nine after
+    // them pad the fixed-length copy below.
+    let mut figures = [b'0'; 10 + MAX_DECIMALS];
+    let (mut high, mut low) = ((q / 100_000) as u32, (q % 100_000) as u32);
+    for at in [3, 1] {
+        let (h, l) = ((high % 100) as usize, (low % 100) as usize);
+        figures[at..at + 2].copy_from_slice(&PAIRS[2 * h..2 * h + 2]);
+        figures[at + 5..at + 7].copy_from_slice(&PAIRS[2 * l..2 * l + 2]);
+        (high, low) = (high / 100, low / 100);
+    }
+    figures[0] = b'0' + high as u8;
+    figures[5] = b'0' + low as u8;
+    let first = 10 - (decimals + 1);
+    // Sign, first digit, point and the others, "e", the exponent's sign and its digits (at
+    // most 3); a sign not needed is overwritten by what follows. The decimals are copied as
+    // nine bytes whatever their number (a copy of a length known at compile time, not a call
+    // of memcpy), the places past them written over next or left past the text's end.
+    let mut at = usize::from(v < 0.0);
+    b[0] = b'-';
+    b[at] = figures[first];
+    b[at + 1] = b'.';
+    if let (Some(to), Some(from)) = (
+        b[at + 2..].first_chunk_mut::<MAX_DECIMALS>(),
+        figures[first + 1..].first_chunk::<MAX_DECIMALS>(),
+    ) {
+        *to = *from;
+    }
+    at += 1 + if decimals > 0 { 1 + decimals } else { 0 };
+    b[at] = b'e';
+    b[at + 1] = b'-';
+    at += 1 + usize::from(exponent < 0);
+    let e = exponent.unsigned_abs() as usize;
+    if e >= 100 {
+        b[at] = b'0' + (e / 100) as u8;
+        at += 1;
+    }
+    let pair = &PAIRS[2 * (e % 100)..2 * (e % 100) + 2];
+    if e >= 10 {
+        b[at..at + 2].copy_from_slice(pair);
+        at += 2;
+    } else {
+        b[at] = pair[1];
+        at += 1;
+    }
+    Some(at)
 }
 
 /// Write `v` as `format!("{v:.decimals$e}")` does ([`sci_text`], or the standard formatter).
@@ -137,10 +190,10 @@ fn digits(v: f64, decimals: usize) -> Option<(u64, i32)> {
     let b = ((a.to_bits() >> 52) & 0x7ff) as i32 - 1023;
     let mut e = (b * 78913) >> 18;
     for _ in 0..3 {
-        let scaled = a / pow10(e - d)?;
+        let scaled = a * pow10(d - e)?;
         // Near a tie, or near where the rounding moves to the next power: not decided here.
         let near = |edge: f64| (scaled - edge).abs() < MARGIN;
-        // The quotient is positive and below 2^37 (2^34 once `e` is right, 10 times that with
+        // The product is positive and below 2^37 (2^34 once `e` is right, 10 times that with
         // the estimate one low): truncation is its floor.
         if near(low - 0.5) || near(high - 0.5) || near((scaled as u64) as f64 + 0.5) {
             return None;
@@ -171,10 +224,14 @@ mod tests {
     }
 
     fn check(v: f64) {
-        for decimals in [9, 3, 0, 10] {
+        for decimals in [9, 3, 2, 1, 0, 10] {
+            let standard = format!("{v:.decimals$e}");
+            let mut pushed = b"x,".to_vec();
+            push_sci(&mut pushed, v, decimals);
+            assert_eq!(pushed, format!("x,{standard}").into_bytes(), "{v:e} pushed");
             assert_eq!(
                 fast(v, decimals),
-                format!("{v:.decimals$e}"),
+                standard,
                 "{v:e} ({:#018x}) at {decimals} decimals",
                 v.to_bits()
             );
@@ -221,7 +278,7 @@ mod tests {
             }
         }
         // The doubles nearest to decimal ties (not ties themselves: within a unit in the last
-        // place of one, where the quotient's own error matters) and their neighbours.
+        // place of one, where the product's own error matters) and their neighbours.
         for _ in 0..100_000 {
             let p = rng.below(560) as i32 - 280;
             for digits in [

@@ -3,7 +3,7 @@
 //! every CSV). Densities and bin heights come from
 //! [`crate::run_metrics`], as a study's records compute them.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use beltsim_physics::{Model, Protocol, RunOutput};
 use beltsim_stats::{blocking, Blocking, Running};
 use serde::Serialize;
@@ -219,23 +219,30 @@ const SERIES_COLUMNS: [&str; 6] = [
 /// CSV of the per-sample series (`series.csv`): the time, whether the sample is averaged (1) or
 /// of the transient (0), V_x, the kinetic energy and the x momentum in [`tabular::sci9`]'s
 /// notation, the energy balance's residual in [`tabular::sci3`]'s. Written cell by cell, not in
-/// serde rows: it is the one file of tens of thousands of numbers in every run (45000 in the
-/// paper's), and a row each was a third of its writing.
-pub fn series_csv(out: &RunOutput) -> Result<Vec<u8>> {
+/// serde rows and as bytes, not through the `csv` crate (no cell of it needs quoting): it is
+/// the one file of tens of thousands of numbers in every run (45000 in the paper's).
+pub fn series_csv(out: &RunOutput) -> Vec<u8> {
     let s = &out.series;
-    let mut w = csv::Writer::from_writer(Vec::with_capacity(72 * s.time_s.len() + 64));
-    w.write_record(SERIES_COLUMNS).context("csv header")?;
+    let mut w = Vec::with_capacity(SERIES_ROW_MAX * s.time_s.len() + 64);
+    w.extend_from_slice(SERIES_COLUMNS.join(",").as_bytes());
+    w.push(b'\n');
     for k in 0..s.time_s.len() {
-        tabular::write_sci_cell(&mut w, s.time_s[k], 9)?;
-        w.write_field(if k >= s.first_averaged { "1" } else { "0" })?;
+        tabular::push_sci_cell(&mut w, s.time_s[k], 9);
+        w.extend_from_slice(if k >= s.first_averaged { b",1" } else { b",0" });
         for v in [s.vx_m_s[k], s.kinetic[k], s.momentum_x[k]] {
-            tabular::write_sci_cell(&mut w, v, 9)?;
+            w.push(b',');
+            tabular::push_sci_cell(&mut w, v, 9);
         }
-        tabular::write_sci_cell(&mut w, s.energy_residual[k], 3)?;
-        w.write_record(None::<&[u8]>).context("csv row")?;
+        w.push(b',');
+        tabular::push_sci_cell(&mut w, s.energy_residual[k], 3);
+        w.push(b'\n');
     }
-    w.into_inner().context("csv")
+    w
 }
+
+/// The longest row of `series.csv` (bytes): four numbers of 9 decimals and one of 3 at their
+/// longest (`-1.234567890e-123`, `-1.234e-123`), the flag, the commas and the line's end.
+const SERIES_ROW_MAX: usize = 4 * 17 + 11 + 1 + 5 + 1;
 
 #[derive(Default, Serialize)]
 struct BlockRow {
@@ -353,4 +360,71 @@ pub fn snapshots_csv(out: &RunOutput) -> Option<Result<Vec<u8>>> {
         }
     }
     Some(tabular::to_csv(&rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use beltsim_physics::{Model, Protocol, Simulation};
+
+    /// `series.csv` written as bytes has the text of the same cells written by the `csv` crate
+    /// with the standard formatter's `{:.9e}` and `{:.3e}` (an empty cell where not finite):
+    /// a short run of the paper's scene, with numbers of every kind put into its first rows
+    /// (ties of the rounding, a carry into the next power, subnormals, the extremes, the
+    /// undefined).
+    #[test]
+    fn the_series_has_the_text_of_the_csv_crate_and_the_standard_formatter() {
+        let model = Model::paper();
+        let mut protocol = Protocol::paper(&model);
+        (protocol.transient_cycles, protocol.average_cycles) = (1, 1);
+        protocol.settle_max_s = 0.02;
+        let sim = Simulation::new(model, protocol).expect("the scene");
+        let mut out = sim.run(&mut |_| {}).expect("a run");
+        let odd = [
+            0.0,
+            -0.0,
+            1.0 / 3.0,
+            -2.345_678_901_234e-7,
+            9.999_999_999_5,
+            -9.9995,
+            0.125,
+            1e300,
+            -1e-300,
+            5e-324,
+            f64::MAX,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let s = &mut out.series;
+        assert!(s.time_s.len() > odd.len() && s.first_averaged > 0);
+        for (k, &v) in odd.iter().enumerate() {
+            let w = odd[(k + 5) % odd.len()];
+            (s.vx_m_s[k], s.kinetic[k], s.energy_residual[k]) = (v, w, v);
+            s.momentum_x[k + 1] = -v;
+        }
+        let cell = |v: f64, decimals: usize| {
+            if v.is_finite() {
+                format!("{v:.decimals$e}")
+            } else {
+                String::new()
+            }
+        };
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(super::SERIES_COLUMNS).expect("header");
+        for k in 0..s.time_s.len() {
+            w.write_record([
+                cell(s.time_s[k], 9),
+                if k >= s.first_averaged { "1" } else { "0" }.to_string(),
+                cell(s.vx_m_s[k], 9),
+                cell(s.kinetic[k], 9),
+                cell(s.momentum_x[k], 9),
+                cell(s.energy_residual[k], 3),
+            ])
+            .expect("row");
+        }
+        let reference = String::from_utf8(w.into_inner().expect("csv")).expect("utf8");
+        let text = String::from_utf8(super::series_csv(&out)).expect("utf8");
+        assert_eq!(text, reference);
+        assert!(text.lines().count() > 200, "{} lines", text.lines().count());
+    }
 }

@@ -1,7 +1,7 @@
 //! Every CSV file beltsim writes: serde rows written by the `csv` crate (a text with a comma, a
 //! quote or a line break is quoted, never altered), through the one atomic writer; a file of
-//! tens of thousands of numbers (`series.csv`) cell by cell, with [`write_sci_cell`] giving the
-//! text of [`sci9`] and [`sci3`].
+//! tens of thousands of numbers (`series.csv`) as bytes, cell by cell, with [`push_sci_cell`]
+//! giving the text of [`sci9`] and [`sci3`].
 //!
 //! One policy for numbers, in every file: a number without a finite value (an undefined standard
 //! error of one seed, a bin no disc visited) is an empty cell. The `serialize_with` helpers of
@@ -16,7 +16,7 @@ use anyhow::{Context, Result};
 use serde::{Serialize, Serializer};
 
 use crate::atomic::write_atomic;
-use crate::sci::sci_text;
+use crate::sci::{push_sci, sci_text};
 
 /// `v` in scientific notation with 9 decimals (the text of `{:.9e}`,
 /// [`crate::sci::write_sci`]), empty when not finite.
@@ -46,20 +46,12 @@ fn sci_or_none<S: Serializer>(v: f64, decimals: usize, s: S) -> Result<S::Ok, S:
     }
 }
 
-/// Write `v` as the next cell of `w`'s record in the notation of [`sci9`] (`decimals` = 9) or
-/// [`sci3`] (3), an empty cell when not finite: a serde row's text, for a file written cell by
-/// cell.
-pub fn write_sci_cell<W: std::io::Write>(
-    w: &mut csv::Writer<W>,
-    v: f64,
-    decimals: usize,
-) -> csv::Result<()> {
-    if !v.is_finite() {
-        return w.write_field(b"");
-    }
-    match sci_text(v, decimals) {
-        Some(t) => w.write_field(t.as_bytes()),
-        None => w.write_field(format!("{v:.decimals$e}")),
+/// Append `v` to `out` as a CSV cell in the notation of [`sci9`] (`decimals` = 9) or [`sci3`]
+/// (3), nothing (an empty cell) when not finite: a file of numbers written as bytes, cell by
+/// cell. Such a cell never needs quoting: its text is digits, signs, a point and "e".
+pub fn push_sci_cell(out: &mut Vec<u8>, v: f64, decimals: usize) {
+    if v.is_finite() {
+        push_sci(out, v, decimals);
     }
 }
 
@@ -294,14 +286,13 @@ mod tests {
         ];
         let rows: Vec<Sci> = values.iter().map(|&v| Sci { nine: v, three: v }).collect();
         let by_rows = to_csv(&rows).expect("rows");
-        let mut w = csv::Writer::from_writer(Vec::new());
-        w.write_record(["nine", "three"]).expect("header");
+        let mut by_cells = b"nine,three\n".to_vec();
         for &v in &values {
-            write_sci_cell(&mut w, v, 9).expect("cell");
-            write_sci_cell(&mut w, v, 3).expect("cell");
-            w.write_record(None::<&[u8]>).expect("record");
+            push_sci_cell(&mut by_cells, v, 9);
+            by_cells.push(b',');
+            push_sci_cell(&mut by_cells, v, 3);
+            by_cells.push(b'\n');
         }
-        let by_cells = w.into_inner().expect("csv");
         assert_eq!(
             String::from_utf8(by_cells).expect("utf8"),
             String::from_utf8(by_rows).expect("utf8")

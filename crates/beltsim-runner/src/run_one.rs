@@ -135,7 +135,7 @@ pub fn run(
         &out_dir.join("profiles.csv"),
         &summary::profiles_csv(&s.profiles)?,
     )?;
-    files.stage(&out_dir.join("series.csv"), &summary::series_csv(&output)?)?;
+    files.stage(&out_dir.join("series.csv"), &summary::series_csv(&output))?;
     files.stage(&out_dir.join("blocks.csv"), &summary::blocks_csv(&output)?)?;
     if let Some(t) = summary::trajectory_csv(&output) {
         files.stage(&out_dir.join("trajectory.csv"), &t?)?;
