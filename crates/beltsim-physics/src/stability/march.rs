@@ -79,13 +79,22 @@ pub(super) fn march_bound(w: f64, gamma: f64, stable: impl Fn(f64) -> bool) -> f
     grid[grid.len() - 1]
 }
 
-/// Bisect between `lo` (stable) and `hi` (not) until they are adjacent numbers, or 60 times;
-/// returns the stable end.
+/// How close the bisection brings its ends (relative to the stable one) before it stops: the
+/// bound's place is defined no finer than this. Past its edge the spectral radius grows in
+/// proportion to the step, so [`super::RHO_TOL`], the width that "stable" allows above a radius
+/// of 1, places the bound to about 1e-9 of itself; bisecting on to adjacent numbers (about 47
+/// halvings from the grid's 1% instead of 27) spent its last 20 where only the QR can tell,
+/// two thirds of a scene's analysis.
+pub(super) const BISECT_TOL: f64 = 1e-10;
+
+/// Bisect between `lo` (stable) and `hi` (not) until they are within [`BISECT_TOL`] of `lo`
+/// (or adjacent numbers, or 60 times); returns the stable end.
 fn bisect(mut lo: f64, mut hi: f64, stable: impl Fn(f64) -> bool) -> f64 {
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if mid == lo || mid == hi {
-            // Adjacent numbers: the rest of the 60 halvings would leave `lo` as it is.
+        if mid == lo || mid == hi || hi - lo <= BISECT_TOL * lo {
+            // Close enough, or adjacent numbers (the rest of the 60 halvings would leave `lo`
+            // as it is).
             break;
         }
         if stable(mid) {

@@ -152,3 +152,26 @@ fn fixed_size_radius_is_the_dynamic_one_to_the_bit() {
         }
     }
 }
+
+/// A bound is found within [`march::BISECT_TOL`] of the edge, on its stable side, in at most 50
+/// tests: edges placed anywhere in the grid's steps but its last (where the march gives the
+/// point before), on rays of rates from 1 to 1e6 1/s.
+#[test]
+fn a_bound_is_found_to_the_bisections_tolerance() {
+    use std::cell::Cell;
+    for rate in [1.0, 3.7e2, 1e6] {
+        for edge_rate_dt in [0.0101, 0.17, 1.0, 1.999_999, 2.0, 7.777_777_7, 19.5] {
+            let edge: f64 = edge_rate_dt / rate;
+            let tests = Cell::new(0);
+            let bound = gallop_bound(rate, 0.5 * rate, |dt| {
+                tests.set(tests.get() + 1);
+                dt <= edge
+            });
+            assert!(
+                bound <= edge && edge - bound <= march::BISECT_TOL * edge,
+                "rate {rate}: bound {bound:e} for the edge {edge:e}"
+            );
+            assert!(tests.get() <= 50, "{} tests", tests.get());
+        }
+    }
+}
