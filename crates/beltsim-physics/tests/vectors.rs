@@ -1,6 +1,6 @@
-//! The step loop built for every vector width the CPU runs (baseline, AVX2, AVX-512), with
-//! every pair loop width up to it, gives the same output to the bit: the widths change the code
-//! generated, not the operations or their order.
+//! The step loop and the samples built for every vector width the CPU runs (baseline, AVX2,
+//! AVX-512), with every pair loop width up to it, give the same output to the bit: the widths
+//! change the code generated, not the operations or their order.
 
 use beltsim_physics::*;
 

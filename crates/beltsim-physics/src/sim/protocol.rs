@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Simulation, Variant};
+use super::{Simulation, Variant, Vectors};
 use crate::error::{Abort, AbortKind, Phase};
 use crate::ledger::EnergyLedger;
 use crate::observe::{Block, Series, Snapshot, Trajectory};
@@ -183,6 +183,7 @@ impl Simulation {
     /// constants (`1/2`, `1/dt`, g) applied to the folded sums. The lanes let the additions run
     /// side by side in vector registers: at N = 200 a call took 130 ns against 350 ns for one
     /// running sum of each term in disc order (with the constants in every term).
+    #[inline(always)]
     pub(crate) fn disc_sums(&self) -> DiscSums {
         let n = self.n();
         let (x1, z0, z1) = (&self.xs.r[1][..n], &self.zs.r[0][..n], &self.zs.r[1][..n]);
@@ -228,12 +229,50 @@ impl Simulation {
     }
 
     /// Take a sample into `block` (in the averaging window) and `series`, after checking the
-    /// guards.
+    /// guards: [`Self::sample_impl`] compiled for the step loop's vector width, as the step
+    /// loop is (`sim/step.rs`). The same operations in the same order, so the same bits at
+    /// every width (Rust fuses no multiply and add; `tests/vectors.rs` compares whole runs). At
+    /// N = 200 a sample into a block took 580 ns at AVX-512 against 735 ns at the baseline's
+    /// width, where each sum's four lanes are two registers and a height's conversion to its
+    /// bin's index is a longer sequence.
+    #[allow(unsafe_code)]
     pub(super) fn sample(
         &mut self,
         block: Option<&mut Block>,
         series: &mut Series,
     ) -> Result<(), Abort> {
+        #[cfg(target_arch = "x86_64")]
+        match self.vectors {
+            // SAFETY: `vectors` is at most `Vectors::detect()` (as for the step loop), so the
+            // CPU has the features these builds are compiled for.
+            Vectors::Avx512 => return unsafe { self.sample_avx512(block, series) },
+            Vectors::Avx2 => return unsafe { self.sample_avx2(block, series) },
+            Vectors::Baseline => {}
+        }
+        self.sample_impl(block, series)
+    }
+
+    /// [`Self::sample_impl`] compiled for AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn sample_avx512(
+        &mut self,
+        block: Option<&mut Block>,
+        series: &mut Series,
+    ) -> Result<(), Abort> {
+        self.sample_impl(block, series)
+    }
+
+    /// [`Self::sample_impl`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn sample_avx2(&mut self, block: Option<&mut Block>, series: &mut Series) -> Result<(), Abort> {
+        self.sample_impl(block, series)
+    }
+
+    /// [`Self::sample`] at the width it is compiled for.
+    #[inline(always)]
+    fn sample_impl(&mut self, block: Option<&mut Block>, series: &mut Series) -> Result<(), Abort> {
         let sums = self.disc_sums();
         let rel = self.check_energy(&sums)?;
         let ke = sums.kinetic;
@@ -331,6 +370,7 @@ const SUM_LANES: usize = 4;
 /// `vz` as stored, m a step; heights `z`, m; masses `m`, `<m>`), each in [`SUM_LANES`]
 /// running sums from `0.0` (disc `i` into lane `i % 4`, in disc order), the lanes then added
 /// as `(l0 + l1) + (l2 + l3)`; over the shortest slice's length.
+#[inline(always)]
 fn lane_sums(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
     const L: usize = SUM_LANES;
     let n = vx.len().min(vz.len()).min(z.len()).min(mass.len());
