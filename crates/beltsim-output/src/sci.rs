@@ -95,8 +95,9 @@ pub fn sci_text(v: f64, decimals: usize) -> Option<SciText> {
 
 /// Append the text of `format!("{v:.decimals$e}")` to `out` ([`sci_text`], or the standard
 /// formatter). The text is written in place at the end of `out`: built on the stack and
-/// copied, its bytes would be read back in one wide load right after their narrow stores,
-/// which stalls the load (a third of the time a number took).
+/// copied, its bytes were read back in one wide load right after their narrow stores, which
+/// stalls the load, and with the copy of its decimals by a `memcpy` call that was half the
+/// time a number took.
 pub fn push_sci(out: &mut Vec<u8>, v: f64, decimals: usize) {
     let start = out.len();
     out.resize(start + TEXT_MAX, 0);
@@ -117,9 +118,8 @@ pub fn push_sci(out: &mut Vec<u8>, v: f64, decimals: usize) {
 fn sci_into(b: &mut [u8; TEXT_MAX], v: f64, decimals: usize) -> Option<usize> {
     let (q, exponent) = digits(v, decimals)?;
     // The digits, last two first ([`PAIRS`]), from two halves of at most five digits each,
-    // which run side by side; `q` has `decimals + 1` digits, at most ten.
-    // The first ten places of `figures` hold the digits (zeros ahead of them), the nine after
-    // them pad the fixed-length copy below.
+    // which run side by side; `q` has `decimals + 1` digits, at most ten. They fill the first
+    // ten places of `figures` (zeros ahead of them); the nine after pad the copy below.
     let mut figures = [b'0'; 10 + MAX_DECIMALS];
     let (mut high, mut low) = ((q / 100_000) as u32, (q % 100_000) as u32);
     for at in [3, 1] {

@@ -79,8 +79,8 @@ pub(super) fn march_bound(w: f64, gamma: f64, stable: impl Fn(f64) -> bool) -> f
     grid[grid.len() - 1]
 }
 
-/// How close the bisection brings its ends (relative to the stable one) before it stops: the
-/// bound's place is defined no finer than this. Past its edge the spectral radius grows in
+/// How close the bisection brings its ends before it stops, relative to the stable one: the
+/// bound is found to this fraction of itself. Past its edge the spectral radius grows in
 /// proportion to the step, so [`super::RHO_TOL`], the width that "stable" allows above a radius
 /// of 1, places the bound to about 1e-9 of itself; bisecting on to adjacent numbers (about 47
 /// halvings from the grid's 1% instead of 27) spent its last 20 where only the QR can tell,
