@@ -368,9 +368,7 @@ mod tests {
 
     /// `series.csv` written as bytes has the text of the same cells written by the `csv` crate
     /// with the standard formatter's `{:.9e}` and `{:.3e}` (an empty cell where not finite):
-    /// a short run of the paper's scene, with numbers of every kind put into its first rows
-    /// (ties of the rounding, a carry into the next power, subnormals, the extremes, the
-    /// undefined).
+    /// a short run of the paper's scene, with numbers of every kind put into its first rows.
     #[test]
     fn the_series_has_the_text_of_the_csv_crate_and_the_standard_formatter() {
         let model = Model::paper();
@@ -379,22 +377,7 @@ mod tests {
         protocol.settle_max_s = 0.02;
         let sim = Simulation::new(model, protocol).expect("the scene");
         let mut out = sim.run(&mut |_| {}).expect("a run");
-        let odd = [
-            0.0,
-            -0.0,
-            1.0 / 3.0,
-            -2.345_678_901_234e-7,
-            9.999_999_999_5,
-            -9.9995,
-            0.125,
-            1e300,
-            -1e-300,
-            5e-324,
-            f64::MAX,
-            f64::NAN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ];
+        let odd = crate::tabular::NUMBERS_OF_EVERY_KIND;
         let s = &mut out.series;
         assert!(s.time_s.len() > odd.len() && s.first_averaged > 0);
         for (k, &v) in odd.iter().enumerate() {

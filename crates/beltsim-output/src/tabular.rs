@@ -164,6 +164,26 @@ pub fn write_rows_csv<R: Serialize + Default>(path: &Path, rows: &[R]) -> Result
     write_atomic(path, &bytes)
 }
 
+/// Numbers of every kind for the tests of the files' text: ties of the rounding, a carry into
+/// the next power, subnormals, the extremes, the undefined.
+#[cfg(test)]
+pub(crate) const NUMBERS_OF_EVERY_KIND: [f64; 14] = [
+    0.0,
+    -0.0,
+    1.0 / 3.0,
+    -2.345_678_901_234e-7,
+    9.999_999_999_5,
+    -9.9995,
+    0.125,
+    1e300,
+    -1e-300,
+    5e-324,
+    f64::MAX,
+    f64::NAN,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+];
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -269,21 +289,7 @@ mod tests {
     /// the rounding, a carry into the next power, subnormals, the extremes, the undefined).
     #[test]
     fn cells_written_one_by_one_read_as_serde_rows() {
-        let values = [
-            0.0,
-            -0.0,
-            1.0 / 3.0,
-            -2.345_678_901_234e-7,
-            9.999_999_999_5,
-            0.125,
-            1e300,
-            -1e-300,
-            5e-324,
-            f64::MAX,
-            f64::NAN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ];
+        let values = super::NUMBERS_OF_EVERY_KIND;
         let rows: Vec<Sci> = values.iter().map(|&v| Sci { nine: v, three: v }).collect();
         let by_rows = to_csv(&rows).expect("rows");
         let mut by_cells = b"nine,three\n".to_vec();
