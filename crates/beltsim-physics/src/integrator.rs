@@ -14,7 +14,7 @@ use crate::model::Scheme;
 use crate::vectors::Vectors;
 
 #[cfg(target_arch = "x86_64")]
-mod wide;
+pub(crate) mod wide;
 
 /// Gear 6-value corrector coefficients for second-order equations with velocity-dependent
 /// forces (Allen & Tildesley, table E.1).

@@ -27,7 +27,7 @@ const GROUP: usize = 2;
 /// # Safety
 /// The methods may only run where the CPU runs the width; the pointers must be valid for a
 /// whole vector.
-pub(super) trait Width {
+pub(crate) trait Width {
     /// Discs per vector.
     const LANES: usize;
     /// A vector of `f64`.
@@ -112,7 +112,7 @@ macro_rules! width {
 }
 
 /// AVX2: four discs a vector; the moved lanes a vector mask.
-pub(super) struct Avx2;
+pub(crate) struct Avx2;
 
 width!(
     Avx2, 4, __m256d, __m256d,

@@ -183,11 +183,22 @@ impl Simulation {
     /// constants (`1/2`, `1/dt`, g) applied to the folded sums. The lanes let the additions run
     /// side by side in vector registers: at N = 200 a call took 130 ns against 350 ns for one
     /// running sum of each term in disc order (with the constants in every term).
+    ///
+    /// Where the CPU runs AVX2 the lanes are one AVX2 vector each ([`lane_sums_avx2`], the same
+    /// bits): at N = 200 a sample without a block took 98-100 ns against 206-215 ns with the
+    /// compiler's vectors, which shuffled the four sums across the lanes.
     #[inline(always)]
+    #[allow(unsafe_code)]
     pub(crate) fn disc_sums(&self) -> DiscSums {
         let n = self.n();
         let (x1, z0, z1) = (&self.xs.r[1][..n], &self.zs.r[0][..n], &self.zs.r[1][..n]);
-        let [m_v2, m_z, vx, m_vx] = lane_sums(x1, z1, z0, &self.mass[..n]);
+        let m = &self.mass[..n];
+        let [m_v2, m_z, vx, m_vx] = match self.vectors {
+            // SAFETY: `vectors` is at most `Vectors::detect()`, and both widths need AVX2.
+            #[cfg(target_arch = "x86_64")]
+            Vectors::Avx2 | Vectors::Avx512 => unsafe { lane_sums_avx2(x1, z1, z0, m) },
+            _ => lane_sums(x1, z1, z0, m),
+        };
         let inv_dt = 1.0 / self.dt;
         DiscSums {
             kinetic: 0.5 * (inv_dt * inv_dt) * m_v2,
@@ -403,6 +414,48 @@ fn lane_sums(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
     lanes.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
 }
 
+/// [`lane_sums`] in explicit AVX2 vectors: lane `l` of each accumulator is lane `l` of the
+/// sums, with the same multiplies and adds in the same order, and the last discs (fewer than
+/// a vector) and the fold as there; so the same bits (a test compares the two).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+fn lane_sums_avx2(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
+    use crate::integrator::wide::{Avx2, Width};
+    const L: usize = SUM_LANES;
+    let n = vx.len().min(vz.len()).min(z.len()).min(mass.len());
+    let full = n / L * L;
+    let mut lanes = [[0.0; L]; 4];
+    // SAFETY: the CPU runs AVX2 (this function's contract); every load reads the four values
+    // from `at < full <= n`, within each slice, and every store writes one lane array.
+    unsafe {
+        let zero = Avx2::splat(0.0);
+        let [mut m_v2, mut m_z, mut v, mut m_v] = [zero; 4];
+        for at in (0..full).step_by(L) {
+            let x = Avx2::load(vx.as_ptr().add(at));
+            let w = Avx2::load(vz.as_ptr().add(at));
+            let h = Avx2::load(z.as_ptr().add(at));
+            let m = Avx2::load(mass.as_ptr().add(at));
+            let speed2 = Avx2::add(Avx2::mul(x, x), Avx2::mul(w, w));
+            m_v2 = Avx2::add(m_v2, Avx2::mul(m, speed2));
+            m_z = Avx2::add(m_z, Avx2::mul(m, h));
+            v = Avx2::add(v, x);
+            m_v = Avx2::add(m_v, Avx2::mul(m, x));
+        }
+        for (lane, sum) in lanes.iter_mut().zip([m_v2, m_z, v, m_v]) {
+            Avx2::store(lane.as_mut_ptr(), sum);
+        }
+    }
+    let [m_v2, m_z, v, m_v] = &mut lanes;
+    for (l, i) in (full..n).enumerate() {
+        m_v2[l] += mass[i] * (vx[i] * vx[i] + vz[i] * vz[i]);
+        m_z[l] += mass[i] * z[i];
+        v[l] += vx[i];
+        m_v[l] += mass[i] * vx[i];
+    }
+    lanes.map(|a| (a[0] + a[1]) + (a[2] + a[3]))
+}
+
 /// Sums over the discs ([`Simulation::disc_sums`]).
 pub(crate) struct DiscSums {
     /// Kinetic energy (`<m> m^2/s^2`), [`Simulation::kinetic_energy`].
@@ -418,6 +471,7 @@ pub(crate) struct DiscSums {
 #[cfg(test)]
 mod tests {
     use crate::Simulation;
+    use crate::Vectors;
 
     /// A shaken polydisperse bed: every disc moving, masses of one bed's spread.
     fn shaken() -> Simulation {
@@ -428,12 +482,13 @@ mod tests {
 
     /// The sums have the bits of the lanes written out: disc `i` added into lane `i % 4` in
     /// disc order, the lanes folded as `(l0 + l1) + (l2 + l3)`, then the constants; for the
-    /// whole bed (200 discs, 50 to a lane) and for its first 7 to 199 discs (partial last
-    /// chunks of 1, 2 and 3 among them).
+    /// whole bed (200 discs, 50 to a lane) and for its first 0 to 199 discs (partial last
+    /// chunks of 1, 2 and 3 among them); the portable sums and, where the CPU runs it, the
+    /// AVX2 ones (which `disc_sums` then takes).
     #[test]
     fn disc_sums_are_the_lane_sums_written_out() {
         let sim = shaken();
-        for n in [sim.n(), 199, 150, 101, 64, 33, 7] {
+        for n in [sim.n(), 199, 198, 197, 150, 101, 64, 33, 7, 3, 0] {
             let (vx, vz, z, m) = (&sim.xs.r[1], &sim.zs.r[1], &sim.zs.r[0], &sim.mass);
             let mut lanes = [[0.0f64; 4]; 4];
             for i in 0..n {
@@ -446,6 +501,17 @@ mod tests {
             let fold = lanes.map(|a| (a[0] + a[1]) + (a[2] + a[3]));
             let got = super::lane_sums(&vx[..n], &vz[..n], &z[..n], &m[..n]);
             assert_eq!(got.map(f64::to_bits), fold.map(f64::to_bits), "n = {n}");
+            #[cfg(target_arch = "x86_64")]
+            if Vectors::Avx2.runs() {
+                // SAFETY: the CPU runs AVX2.
+                #[allow(unsafe_code)]
+                let wide = unsafe { super::lane_sums_avx2(&vx[..n], &vz[..n], &z[..n], &m[..n]) };
+                assert_eq!(
+                    wide.map(f64::to_bits),
+                    fold.map(f64::to_bits),
+                    "AVX2, n = {n}"
+                );
+            }
         }
         let s = sim.disc_sums();
         let raw = super::lane_sums(&sim.xs.r[1], &sim.zs.r[1], &sim.zs.r[0], &sim.mass);
