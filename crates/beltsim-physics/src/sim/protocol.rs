@@ -423,6 +423,8 @@ fn lane_sums(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
 fn lane_sums_avx2(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
     use crate::integrator::wide::{Avx2, Width};
     const L: usize = SUM_LANES;
+    // One AVX2 vector holds exactly the lanes.
+    const _: () = assert!(<Avx2 as Width>::LANES == L);
     let n = vx.len().min(vz.len()).min(z.len()).min(mass.len());
     let full = n / L * L;
     let mut lanes = [[0.0; L]; 4];
