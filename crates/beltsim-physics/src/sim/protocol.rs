@@ -244,8 +244,9 @@ impl Simulation {
     /// loop is (`sim/step.rs`). The same operations in the same order, so the same bits at
     /// every width (Rust fuses no multiply and add; `tests/vectors.rs` compares whole runs). At
     /// N = 200 a sample into a block took 580 ns at AVX-512 against 735 ns at the baseline's
-    /// width, where each sum's four lanes are two registers and a height's conversion to its
-    /// bin's index is a longer sequence.
+    /// width, where a height's conversion to its bin's index is a longer sequence (measured
+    /// before the sums were explicit AVX2 vectors, [`Self::disc_sums`], which they are at
+    /// both widths).
     #[allow(unsafe_code)]
     pub(super) fn sample(
         &mut self,
@@ -381,7 +382,6 @@ const SUM_LANES: usize = 4;
 /// `vz` as stored, m a step; heights `z`, m; masses `m`, `<m>`), each in [`SUM_LANES`]
 /// running sums from `0.0` (disc `i` into lane `i % 4`, in disc order), the lanes then added
 /// as `(l0 + l1) + (l2 + l3)`; over the shortest slice's length.
-#[inline(always)]
 fn lane_sums(vx: &[f64], vz: &[f64], z: &[f64], mass: &[f64]) -> [f64; 4] {
     const L: usize = SUM_LANES;
     let n = vx.len().min(vz.len()).min(z.len()).min(mass.len());
