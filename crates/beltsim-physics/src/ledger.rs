@@ -44,6 +44,18 @@ impl EnergyLedger {
         }
     }
 
+    /// A fresh ledger at total energy `e0` (`<m> m^2/s^2`) whose first step's trapezoid starts
+    /// from the rates of `start`, the forces at the phase's start (the belt's work and the
+    /// dissipation alike).
+    pub(crate) fn starting_at_rates(e0: f64, start: &Tally) -> Self {
+        Self {
+            e0,
+            prev_work: start.belt_work,
+            prev_dissipated: start.dissipated,
+            ..Self::default()
+        }
+    }
+
     /// Add one step's tally: trapezoidal rule between the previous step's rates and this one's.
     pub(crate) fn add(&mut self, t: &Tally) {
         let dw = 0.5 * (self.prev_work + t.belt_work);

@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::column::Column;
 use crate::error::{Abort, AbortKind, Phase, SetupError};
-use crate::forces::{self, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally, Widths};
+use crate::forces::{
+    self, BeltState, DiscView, ForceParams, Kinematics, ObstacleGeom, Tally, Widths,
+};
 use crate::integrator::Axis;
 use crate::model::{effective_mass, Model, Protocol, Scheme};
 use crate::neighbors::{ListGeometry, VerletList};
@@ -453,7 +455,8 @@ impl Simulation {
     }
 
     /// Start the belt: the shaking phase begins at t = 0 (phase 0 of eq. 1), at the run's time
-    /// step and with the run's scheme.
+    /// step and with the run's scheme, every disc given the protocol's initial horizontal
+    /// velocity ([`Protocol::initial_vx_m_s`], default 0), and the energy ledger started.
     pub fn start_shaking(&mut self) {
         self.rescale_time_step(self.stability.dt_s);
         self.switch_scheme(self.variant.scheme);
@@ -461,7 +464,18 @@ impl Simulation {
         self.belt_on = true;
         self.step = 0;
         self.max_overlap = 0.0;
-        self.reset_ledger();
+        if self.protocol.initial_vx_m_s != 0.0 {
+            let v = self.protocol.initial_vx_m_s * self.dt;
+            self.xs.r[1].iter_mut().for_each(|x| *x += v);
+        }
+        // The belt starts at its phase 0 with its full speed, so the rates of the belt's work
+        // and of the dissipation jump at t = 0: the first step's trapezoid takes its other end
+        // from the forces at t = 0 with the belt moving, not from the last step at rest (which
+        // left half the first step's work out of the balance: a residual of 25% of the
+        // throughput at step 1, 0.4% still at step 20). Nothing reads these forces before the
+        // next step's evaluation replaces them.
+        let start = self.evaluate_forces_with(self.belt_at(0));
+        self.ledger = EnergyLedger::starting_at_rates(self.total_energy(), &start);
     }
 
     /// Start a fresh energy ledger at the current total energy.
@@ -473,7 +487,12 @@ impl Simulation {
     /// the step being taken.
     #[inline(always)]
     fn forces<const SHEAR: bool, const OBSTACLE: bool>(&mut self) -> Tally {
-        let belt = self.belt_for_step();
+        self.forces_with::<SHEAR, OBSTACLE>(self.belt_for_step())
+    }
+
+    /// Forces at the current state into `fx`, `fz`, with the belt `belt`.
+    #[inline(always)]
+    fn forces_with<const SHEAR: bool, const OBSTACLE: bool>(&mut self, belt: BeltState) -> Tally {
         let widths = Widths {
             belt: self.vectors,
             pairs: self.pair_vectors,
@@ -508,11 +527,17 @@ impl Simulation {
 
     /// [`Self::forces`] of the variant chosen at setup (outside the step loop).
     fn evaluate_forces(&mut self) -> Tally {
+        self.evaluate_forces_with(self.belt_for_step())
+    }
+
+    /// [`Self::forces_with`] the belt `belt`, of the variant chosen at setup (outside the step
+    /// loop).
+    fn evaluate_forces_with(&mut self, belt: BeltState) -> Tally {
         match (self.variant.shear, self.variant.obstacle) {
-            (true, true) => self.forces::<true, true>(),
-            (true, false) => self.forces::<true, false>(),
-            (false, true) => self.forces::<false, true>(),
-            (false, false) => self.forces::<false, false>(),
+            (true, true) => self.forces_with::<true, true>(belt),
+            (true, false) => self.forces_with::<true, false>(belt),
+            (false, true) => self.forces_with::<false, true>(belt),
+            (false, false) => self.forces_with::<false, false>(belt),
         }
     }
 

@@ -80,6 +80,30 @@ fn within_the_bound_the_energy_balance_closes() {
     );
 }
 
+/// The belt starts at phase 0 with its full speed, so the rates of its work and of the
+/// dissipation jump at t = 0. The first step's trapezoid starts from the rates at t = 0 with the
+/// belt moving, and the balance closes from the first step of shaking: on the paper's scene at
+/// 40 Hz, to at most 2.2e-4 of the energy throughput over the first 40 steps (seeds 1 to 3).
+/// Started from the last step at rest, the trapezoid left half the first step's work out: 0.25
+/// after step 1, 4.2e-3 after step 20; started from the first step's own rates, -0.040 after
+/// step 1. A run sampled at every step was stopped by the guard at step 1.
+#[test]
+fn the_energy_balance_closes_from_the_first_step_of_shaking() {
+    for seed in 1..=3 {
+        let m = Model::paper();
+        let mut p = Protocol::paper(&m);
+        p.seed = seed;
+        let mut sim = Simulation::new(m, p).expect("setup");
+        sim.settle(&mut |_| {}).expect("settles");
+        sim.start_shaking();
+        for step in 1..=40 {
+            sim.advance(1).expect("step");
+            let rel = sim.check().expect("the guards pass");
+            assert!(rel.abs() < 1e-3, "seed {seed}, step {step}: {rel:e}");
+        }
+    }
+}
+
 #[test]
 fn a_blown_up_state_is_caught_as_non_finite() {
     let m = Model::paper();

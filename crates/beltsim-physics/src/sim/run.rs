@@ -221,11 +221,6 @@ impl Run {
     fn start_shaking(&mut self) {
         let sim = &mut self.sim;
         sim.start_shaking();
-        if sim.protocol.initial_vx_m_s != 0.0 {
-            let v = sim.protocol.initial_vx_m_s * sim.dt;
-            sim.xs.r[1].iter_mut().for_each(|x| *x += v);
-            sim.reset_ledger();
-        }
         self.state.trajectory = sim
             .protocol
             .recording
