@@ -329,7 +329,8 @@ pub struct Protocol {
     pub average_cycles: u64,
     /// Cycles per block of the block averages (divides `average_cycles`).
     pub block_cycles: u64,
-    /// Samples per belt cycle (evenly spread over the phase).
+    /// Samples per belt cycle (evenly spread over the phase; default 100), at most one a step
+    /// ([`Protocol::samples_taken_per_cycle`]).
     pub samples_per_cycle: u64,
     /// Horizontal velocity (m/s) given to every disc when the shaking starts (0: at rest).
     pub initial_vx_m_s: Real,
@@ -386,6 +387,12 @@ impl Model {
 }
 
 impl Protocol {
+    /// The samples a belt cycle of `steps_per_cycle` steps takes: `samples_per_cycle`, at
+    /// least one and at most one a step (spread evenly over the cycle's phase).
+    pub fn samples_taken_per_cycle(&self, steps_per_cycle: u64) -> u64 {
+        self.samples_per_cycle.clamp(1, steps_per_cycle.max(1))
+    }
+
     /// The paper's protocol (MODEL.md defaults): Gear 6-value, dt = 1/(2000 f) (settling by
     /// velocity Verlet at the largest multiple of it within half its stability bound), settle below
     /// 1e-4 g`<d>` (m^2/s^2) within 5 s, 45 transient and 45 averaged cycles (9e4 steps each),

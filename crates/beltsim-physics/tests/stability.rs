@@ -104,6 +104,38 @@ fn the_energy_balance_closes_from_the_first_step_of_shaking() {
     }
 }
 
+/// Sampled at every step (2000 samples a cycle at 40 Hz), or asked for more samples than a
+/// cycle has steps (5000), a run passes the energy guard from its first step (stopped at step
+/// 1 before the ledger's start was mended) and takes one sample a step
+/// (`Protocol::samples_taken_per_cycle`), at `k dt` since the shaking started.
+#[test]
+fn a_run_sampled_at_every_step_passes_its_guards() {
+    for asked in [2000, 5000] {
+        let m = Model::paper();
+        let mut p = Protocol::paper(&m);
+        p.transient_cycles = 1;
+        p.average_cycles = 1;
+        p.samples_per_cycle = asked;
+        let sim = Simulation::new(m, p.clone()).expect("setup");
+        let (dt, spc) = (sim.dt(), sim.steps_per_cycle());
+        assert_eq!(p.samples_taken_per_cycle(spc), spc.min(asked));
+        let out = sim.run(&mut |_| {}).expect("the guards pass");
+        assert_eq!(out.series.time_s.len() as u64, 2 * spc, "asked {asked}");
+        for (k, &t) in out.series.time_s.iter().enumerate() {
+            let want = k as f64 * dt;
+            assert!(
+                (t - want).abs() <= 1e-9 * want.max(dt),
+                "sample {k} at {t} s"
+            );
+        }
+        assert!(
+            out.energy.worst_relative < 1e-3,
+            "asked {asked}: {}",
+            out.energy.worst_relative
+        );
+    }
+}
+
 #[test]
 fn a_blown_up_state_is_caught_as_non_finite() {
     let m = Model::paper();

@@ -272,7 +272,7 @@ pub(super) fn statistical(s: &Setup, args: &Args, rec: &Recorder) -> Result<Stat
         .iter()
         .filter_map(|r| {
             let s = &r.out.series;
-            let dt_sample = period / protocol.samples_per_cycle.max(1) as f64;
+            let dt_sample = period / protocol.samples_taken_per_cycle(r.out.steps_per_cycle) as f64;
             blocking(&s.vx_m_s[s.first_averaged..])
                 .map(|b| (0.5 * b.inefficiency * dt_sample, b.converged))
         })

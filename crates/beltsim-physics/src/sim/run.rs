@@ -255,7 +255,7 @@ impl Run {
         let snapshots = u64::from(p.recording.snapshots);
         let total_cycles = transient + average;
         let steps_per_cycle = sim.steps_per_cycle;
-        let samples = p.samples_per_cycle.clamp(1, steps_per_cycle);
+        let samples = p.samples_taken_per_cycle(steps_per_cycle);
         let sample_offset = |s: u64| s * steps_per_cycle / samples;
         let trajectory_every = st.trajectory.as_ref().map(|t| t.every_steps);
         let averaging = cycle >= transient;
