@@ -62,7 +62,7 @@ pub const RANGES: &[Range] = &[
     range!("box.width_d", 0.0, true, 1e7, "<d>", |s| Some(
         s.box_.width_d
     )),
-    range!("box.gravity_m_s2", 0.0, false, 1e4, "m/s^2", |s| Some(
+    range!("box.gravity_m_s2", 0.0, true, 1e4, "m/s^2", |s| Some(
         s.box_.gravity_m_s2
     )),
     range!("belt.frequency_hz", 1e-3, false, 1e5, "Hz", |s| Some(

@@ -64,7 +64,8 @@ impl Default for Particles {
 pub struct BoxSpec {
     /// Periodic width L in `<d>` (default 20).
     pub width_d: f64,
-    /// Gravity g in m/s^2 (default 10).
+    /// Gravity g in m/s^2 (default 10), above 0: the contacts' stiffness and damping are
+    /// given in units of g.
     pub gravity_m_s2: f64,
 }
 
