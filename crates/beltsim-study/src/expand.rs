@@ -153,6 +153,36 @@ fn axis_values(file: &Path, k: usize, a: &Axis) -> Result<Vec<toml::Value>, Stud
     }
 }
 
+/// Every scene key is swept by one axis at most, and named once within a zipped axis: a point
+/// takes one value of each key, and where two axes set one key the later would override the
+/// earlier, with both in the results' columns.
+fn check_keys_once(file: &Path, axes: &[Axis]) -> Result<(), StudyError> {
+    let mut seen: Vec<(&str, usize)> = Vec::new();
+    for (k, a) in axes.iter().enumerate() {
+        let (field, keys) = if a.keys.is_empty() {
+            ("key", std::slice::from_ref(&a.key))
+        } else {
+            ("keys", &a.keys[..])
+        };
+        for key in keys {
+            if let Some(&(_, j)) = seen.iter().find(|(s, _)| *s == key.as_str()) {
+                let what = if j == k {
+                    format!("`{key}` is named twice in this axis")
+                } else {
+                    format!("`{key}` is also swept by axis[{j}]")
+                };
+                return Err(err(
+                    file,
+                    &format!("axis[{k}].{field}"),
+                    format!("{what}; a key may be swept by one axis, once"),
+                ));
+            }
+            seen.push((key, k));
+        }
+    }
+    Ok(())
+}
+
 fn as_number(v: &toml::Value) -> Option<f64> {
     match v {
         toml::Value::Float(f) => Some(*f),
@@ -299,6 +329,7 @@ impl Plan {
             .enumerate()
             .map(|(k, a)| axis_values(path, k, a))
             .collect::<Result<_, _>>()?;
+        check_keys_once(path, &sf.axis)?;
         let total: usize = values
             .iter()
             .map(Vec::len)

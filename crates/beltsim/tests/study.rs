@@ -441,7 +441,7 @@ fn bad_study_is_refused_with_file_key_and_reason() {
 
 /// Below the onset (12 Hz, V_x near 0) and above it (40 Hz). Not 10 Hz: the paper's step has
 /// a stability margin of only 1.04 there, and an occasional seed's energy balance misses its
-/// tolerance (seed 4 of these short runs, 5.06%), which would fail a run of the study.
+/// tolerance (seed 4 of these short runs, 5.10%), which would fail a run of the study.
 fn adaptive_study(dir: &Path, name: &str, extra: &str) -> PathBuf {
     let p = study(dir, name, &[12.0, 40.0], 2, 4);
     let mut text = std::fs::read_to_string(&p).expect("read");

@@ -1,0 +1,70 @@
+//! A study's axes: a scene key is swept by one axis at most, and named once within a zipped
+//! axis; a study that breaks this is refused with the file, the axis and the reason.
+
+use std::path::{Path, PathBuf};
+
+use beltsim_study::Plan;
+
+fn scene() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper/scenes/default.toml")
+}
+
+/// A study file in a folder of its own, of the paper's scene with the axes `axes` (TOML).
+fn study(name: &str, axes: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("beltsim-axes-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let p = dir.join("study.toml");
+    let text = format!(
+        "[study]\nname = \"{name}\"\nscene = {:?}\nseeds = 1\n\n{axes}",
+        scene().display().to_string()
+    );
+    std::fs::write(&p, text).expect("write");
+    p
+}
+
+#[test]
+fn a_key_swept_twice_is_refused() {
+    let cases = [
+        (
+            "two-axes",
+            "[[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [20.0]\n\n\
+             [[axis]]\nkey = \"belt.amplitude_z_d\"\nvalues = [1.0, 2.0]\n\n\
+             [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [30.0, 40.0]\n",
+            "axis[2].key",
+            "`belt.frequency_hz` is also swept by axis[0]",
+        ),
+        (
+            "zipped-and-plain",
+            "[[axis]]\nkeys = [\"belt.amplitude_z_d\", \"belt.frequency_hz\"]\n\
+             values = [[1.0, 20.0], [2.0, 30.0]]\n\n\
+             [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [40.0]\n",
+            "axis[1].key",
+            "`belt.frequency_hz` is also swept by axis[0]",
+        ),
+        (
+            "zipped-twice",
+            "[[axis]]\nkeys = [\"belt.frequency_hz\", \"belt.frequency_hz\"]\n\
+             values = [[20.0, 30.0]]\n",
+            "axis[0].keys",
+            "`belt.frequency_hz` is named twice in this axis",
+        ),
+    ];
+    for (name, axes, key, reason) in cases {
+        let p = study(name, axes);
+        let e = Plan::load(&p, None).expect_err(name);
+        assert_eq!(e.key, key, "{name}: {e}");
+        assert!(e.reason.contains(reason), "{name}: {e}");
+        assert!(e.file.ends_with("study.toml"), "{name}: {e}");
+        let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
+    }
+    // Two keys each swept once, one of them in a zipped axis: accepted, 2 x 2 points.
+    let p = study(
+        "distinct",
+        "[[axis]]\nkeys = [\"belt.amplitude_z_d\", \"belt.angle_rad\"]\n\
+         values = [[1.0, 0.5], [2.0, 0.7]]\n\n\
+         [[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [20.0, 30.0]\n",
+    );
+    let plan = Plan::load(&p, None).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(plan.points.len(), 4);
+    let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
+}
