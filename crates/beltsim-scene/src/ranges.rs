@@ -246,8 +246,9 @@ pub fn check(scene: &Scene, file: &str) -> Result<(), SceneError> {
     Ok(())
 }
 
-/// A number as a person reads it: plain where short, in exponent form where huge or tiny.
-fn number(v: f64) -> String {
+/// A number as a person reads it: plain where short, in exponent form where huge or tiny
+/// (below 1e-3 and from 1e5 in magnitude).
+pub fn number(v: f64) -> String {
     if v != 0.0 && v.is_finite() && !(1e-3..1e5).contains(&v.abs()) {
         format!("{v:e}")
     } else {

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use beltsim_scene::ranges::number;
 use beltsim_scene::{Scene, SceneError};
 
 use crate::plan::{
@@ -183,6 +184,19 @@ fn check_keys_once(file: &Path, axes: &[Axis]) -> Result<(), StudyError> {
     Ok(())
 }
 
+/// Every override of the list `key` is `key=value` (the scene then checks the key and the
+/// value, point by point).
+fn check_sets(file: &Path, key: &str, set: &[String]) -> Result<(), StudyError> {
+    match set.iter().position(|item| !item.contains('=')) {
+        Some(i) => Err(err(
+            file,
+            &format!("{key}[{i}]"),
+            format!("`{}`: expected key=value", set[i]),
+        )),
+        None => Ok(()),
+    }
+}
+
 fn as_number(v: &toml::Value) -> Option<f64> {
     match v {
         toml::Value::Float(f) => Some(*f),
@@ -221,6 +235,7 @@ impl Plan {
                 format!("no scene file at {}", scene_file.display()),
             ));
         }
+        check_sets(path, "study.set", &sf.study.set)?;
         let mut base = sf.study.set.clone();
         let mut seeds = sf.study.seeds;
         if let Some(name) = profile {
@@ -228,12 +243,17 @@ impl Plan {
                 err(
                     path,
                     "profile",
-                    format!(
-                        "no profile `{name}`; the study has: {}",
-                        sf.profile.keys().cloned().collect::<Vec<_>>().join(", ")
-                    ),
+                    if sf.profile.is_empty() {
+                        format!("no profile `{name}`; the study has none")
+                    } else {
+                        format!(
+                            "no profile `{name}`; the study has: {}",
+                            sf.profile.keys().cloned().collect::<Vec<_>>().join(", ")
+                        )
+                    },
                 )
             })?;
+            check_sets(path, &format!("profile.{name}.set"), &p.set)?;
             base.extend(p.set.iter().cloned());
             seeds = p.seeds.unwrap_or(seeds);
         }
@@ -264,7 +284,7 @@ impl Plan {
                             return Err(err(
                                 path,
                                 &format!("study.target.{key}"),
-                                format!("must be a positive number, not {v}"),
+                                format!("must be a positive number, not {}", number(v)),
                             ));
                         }
                     }
@@ -303,7 +323,7 @@ impl Plan {
                 return Err(err(
                     path,
                     "study.stall_timeout_s",
-                    format!("must lie in 1..=1e6 s, got {t}"),
+                    format!("must lie in 1..=1e6 s, got {}", number(t)),
                 ));
             }
         }
@@ -312,7 +332,10 @@ impl Plan {
                 return Err(err(
                     path,
                     "study.checkpoint_every_s",
-                    format!("must be 0 (no timer) or lie in 0.01..=1e6 s, got {t}"),
+                    format!(
+                        "must be 0 (no timer) or lie in 0.01..=1e6 s, got {}",
+                        number(t)
+                    ),
                 ));
             }
         }

@@ -1,5 +1,5 @@
-//! A study's axes: a scene key is swept by one axis at most, and named once within a zipped
-//! axis; a study that breaks this is refused with the file, the axis and the reason.
+//! Study files refused with the file, the key and the reason: a scene key swept by two axes or
+//! named twice in a zipped one, an override that is not `key=value`, a timer out of range.
 
 use std::path::{Path, PathBuf};
 
@@ -9,7 +9,8 @@ fn scene() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper/scenes/default.toml")
 }
 
-/// A study file in a folder of its own, of the paper's scene with the axes `axes` (TOML).
+/// A study file in a folder of its own, of the paper's scene with the axes `axes` (TOML, after
+/// the `[study]` table's own keys).
 fn study(name: &str, axes: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("beltsim-axes-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
@@ -67,4 +68,44 @@ fn a_key_swept_twice_is_refused() {
     let plan = Plan::load(&p, None).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(plan.points.len(), 4);
     let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
+}
+
+#[test]
+fn a_bad_override_or_timer_is_refused_with_its_key() {
+    let axis = "\n[[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [20.0]\n";
+    let cases = [
+        (
+            "set",
+            "set = [\"protocol.seed=3\", \"nonsense\"]\n",
+            "study.set[1]",
+            "`nonsense`: expected key=value",
+        ),
+        (
+            "profile-set",
+            "\n[profile.quick]\nset = [\"bad\"]\n",
+            "profile.quick.set[0]",
+            "`bad`: expected key=value",
+        ),
+        (
+            "checkpoint",
+            "checkpoint_every_s = 1e300\n",
+            "study.checkpoint_every_s",
+            "got 1e300",
+        ),
+        (
+            "stall",
+            "stall_timeout_s = 1e-9\n",
+            "study.stall_timeout_s",
+            "got 1e-9",
+        ),
+    ];
+    for (name, extra, key, reason) in cases {
+        // The study's own keys before the axis; a profile's table after them.
+        let p = study(name, &format!("{extra}{axis}"));
+        let e = Plan::load(&p, Some("quick").filter(|_| name == "profile-set"))
+            .expect_err(name);
+        assert_eq!(e.key, key, "{name}: {e}");
+        assert!(e.reason.contains(reason), "{name}: {e}");
+        let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
+    }
 }
