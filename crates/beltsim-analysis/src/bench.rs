@@ -568,6 +568,12 @@ pub fn run(json: bool, quick: bool, filter: Option<&str>) -> Result<()> {
         all.extend(m);
         protocol_phases = Some(phases);
     }
+    if let (true, Some(f)) = (all.is_empty(), filter) {
+        anyhow::bail!(
+            "no benchmark case's name contains `{f}` (`beltsim bench` without --filter runs them \
+             all and lists their names)"
+        );
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&all)?);
         return Ok(());

@@ -2,7 +2,7 @@
 
 /// A scene error: where (file, key) and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}: {key}: {reason}")]
+#[error("{file}: {}{reason}", key_part(.key))]
 pub struct SceneError {
     /// The scene file (or `--set` for an override).
     pub file: String,
@@ -10,4 +10,13 @@ pub struct SceneError {
     pub key: String,
     /// What is wrong.
     pub reason: String,
+}
+
+/// `key: `, or nothing where the file as a whole is at fault.
+fn key_part(key: &str) -> String {
+    if key.is_empty() {
+        String::new()
+    } else {
+        format!("{key}: ")
+    }
 }

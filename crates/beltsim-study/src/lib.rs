@@ -27,20 +27,20 @@ pub const PLAN_FILE: &str = "plan.json";
 #[derive(Debug, thiserror::Error)]
 pub enum PlanFileError {
     /// The file is missing or unreadable.
-    #[error("cannot read {} (is this a study output folder?): {source}", path.display())]
+    #[error("cannot read {} (is this a study output folder?): {cause}", path.display())]
     Read {
         /// `DIR/plan.json`.
         path: PathBuf,
-        /// Why.
-        source: std::io::Error,
+        /// Why (in the message, not a source: an error chain would print it twice).
+        cause: std::io::Error,
     },
     /// The file is not a plan of this beltsim.
-    #[error("{}: not a study plan: {source}", path.display())]
+    #[error("{}: not a study plan: {cause}", path.display())]
     Parse {
         /// `DIR/plan.json`.
         path: PathBuf,
-        /// Why.
-        source: serde_json::Error,
+        /// Why (in the message, not a source: an error chain would print it twice).
+        cause: serde_json::Error,
     },
 }
 
@@ -49,9 +49,9 @@ pub fn load_plan(dir: &Path) -> Result<Plan, PlanFileError> {
     let path = dir.join(PLAN_FILE);
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
-        Err(source) => return Err(PlanFileError::Read { path, source }),
+        Err(cause) => return Err(PlanFileError::Read { path, cause }),
     };
-    serde_json::from_str(&text).map_err(|source| PlanFileError::Parse { path, source })
+    serde_json::from_str(&text).map_err(|cause| PlanFileError::Parse { path, cause })
 }
 
 /// The bytes of `plan.json` for `plan` (pretty JSON).
@@ -63,9 +63,9 @@ pub fn plan_bytes(plan: &Plan) -> Result<Vec<u8>, serde_json::Error> {
 /// (written once when the study is prepared, never rewritten).
 pub fn plan_digest(dir: &Path) -> Result<u64, PlanFileError> {
     let path = dir.join(PLAN_FILE);
-    let bytes = std::fs::read(&path).map_err(|source| PlanFileError::Read {
+    let bytes = std::fs::read(&path).map_err(|cause| PlanFileError::Read {
         path: path.clone(),
-        source,
+        cause,
     })?;
     Ok(fnv1a(&bytes))
 }

@@ -102,8 +102,7 @@ fn a_bad_override_or_timer_is_refused_with_its_key() {
     for (name, extra, key, reason) in cases {
         // The study's own keys before the axis; a profile's table after them.
         let p = study(name, &format!("{extra}{axis}"));
-        let e = Plan::load(&p, Some("quick").filter(|_| name == "profile-set"))
-            .expect_err(name);
+        let e = Plan::load(&p, Some("quick").filter(|_| name == "profile-set")).expect_err(name);
         assert_eq!(e.key, key, "{name}: {e}");
         assert!(e.reason.contains(reason), "{name}: {e}");
         let _ = std::fs::remove_dir_all(p.parent().expect("dir"));

@@ -37,8 +37,8 @@ enum Command {
     RunOne {
         /// Scene file (TOML).
         scene: PathBuf,
-        /// Random seed (overrides protocol.seed).
-        #[arg(long)]
+        /// Random seed, 0 to 2^63 - 1 (overrides protocol.seed).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
         seed: Option<u64>,
         /// Override a scene key (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -54,8 +54,8 @@ enum Command {
     Run {
         /// Study file (TOML); omit with --resume.
         study: Option<PathBuf>,
-        /// Concurrent workers (default: the number of cores).
-        #[arg(long)]
+        /// Concurrent workers, at least 1 (default: the number of cores).
+        #[arg(long, value_parser = beltsim_analysis::at_least_one)]
         jobs: Option<usize>,
         /// Output folder (default: the study's output_dir, else out/<name>).
         #[arg(long)]

@@ -87,6 +87,98 @@ fn run_one_writes_results() {
     );
 }
 
+/// Numbers on the command line out of their range are refused before anything runs, with the
+/// option, the value and the range; so are a bench filter that matches no case and a scene
+/// file that is not there (its message without an empty key).
+#[test]
+fn bad_command_line_values_are_refused_with_the_option_and_the_range() {
+    let scene = root().join("configs/paper/scenes/default.toml");
+    let study = root().join("configs/quickstart.toml");
+    let out = tmp("bad-args");
+    let (scene, study, dir) = (scene.as_os_str(), study.as_os_str(), out.as_os_str());
+    let cases: [(&[&std::ffi::OsStr], &str); 7] = [
+        (
+            &[
+                "run-one".as_ref(),
+                scene,
+                "--out".as_ref(),
+                dir,
+                "--seed".as_ref(),
+                "18446744073709551615".as_ref(),
+            ],
+            "18446744073709551615 is not in 0..=9223372036854775807",
+        ),
+        (
+            &[
+                "run".as_ref(),
+                study,
+                "--out".as_ref(),
+                dir,
+                "--jobs".as_ref(),
+                "0".as_ref(),
+            ],
+            "'0' for '--jobs <JOBS>': must be at least 1",
+        ),
+        (
+            &[
+                "convergence".as_ref(),
+                scene,
+                "--out".as_ref(),
+                dir,
+                "--seeds".as_ref(),
+                "1".as_ref(),
+            ],
+            "1 is not in 2..",
+        ),
+        (
+            &[
+                "convergence".as_ref(),
+                scene,
+                "--out".as_ref(),
+                dir,
+                "--cycles".as_ref(),
+                "0".as_ref(),
+            ],
+            "0 is not in 1..",
+        ),
+        (
+            &[
+                "convergence".as_ref(),
+                scene,
+                "--out".as_ref(),
+                dir,
+                "--target-sem=-1".as_ref(),
+            ],
+            "must be a positive number, not -1",
+        ),
+        (
+            &[
+                "bench".as_ref(),
+                "--filter".as_ref(),
+                "no-such-case".as_ref(),
+            ],
+            "no benchmark case's name contains `no-such-case`",
+        ),
+        (
+            &["check".as_ref(), "no-such-scene.toml".as_ref()],
+            "error: no-such-scene.toml: cannot read the file",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = beltsim().args(args).output().expect("run");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded: {e}");
+        assert!(e.contains(want), "{args:?}: {e}");
+    }
+    assert!(!out.exists(), "nothing is written");
+    // A folder that is not a study's: the cause said once.
+    let o = beltsim().arg("aggregate").arg(dir).output().expect("run");
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{e}");
+    assert!(e.contains("is this a study output folder?"), "{e}");
+    assert_eq!(e.matches("os error").count(), 1, "{e}");
+}
+
 #[test]
 fn unstable_step_is_refused_with_the_numbers() {
     let out = tmp("refused");

@@ -21,21 +21,22 @@ pub struct Args {
     /// Output folder (default: out/convergence-<name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Seeds of the statistical part.
-    #[arg(long, default_value_t = 8)]
+    /// Seeds of the statistical part (at least 2: the error across seeds needs two).
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(2..))]
     pub seeds: u32,
-    /// Averaging window of the statistical part in belt cycles (default: 4x the scene's).
-    #[arg(long)]
+    /// Averaging window of the statistical part in belt cycles, at least 1 (default: 4x the
+    /// scene's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub cycles: Option<u64>,
-    /// Target standard error of V_x for the projection (m/s; default: half the error that the
-    /// full window reaches with all seeds).
-    #[arg(long)]
+    /// Target standard error of V_x for the projection (m/s, above 0; default: half the error
+    /// that the full window reaches with all seeds).
+    #[arg(long, value_parser = crate::positive_number)]
     pub target_sem: Option<f64>,
     /// A short version (seconds), for smoke tests: fewer seeds, cycles and rungs.
     #[arg(long)]
     pub quick: bool,
-    /// Threads (default: the number of cores).
-    #[arg(long)]
+    /// Threads, at least 1 (default: the number of cores).
+    #[arg(long, value_parser = crate::at_least_one)]
     pub jobs: Option<usize>,
     /// No progress output.
     #[arg(long)]
