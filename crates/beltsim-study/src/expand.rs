@@ -318,6 +318,19 @@ impl Plan {
             }
         };
         let per_point = target.as_ref().and_then(|t| t.max_seeds).unwrap_or(seeds);
+        // A run's seed reaches its scene as a TOML integer (`protocol.seed`), at most 2^63 - 1.
+        let last_seed = sf.study.seed_base.saturating_add(u64::from(per_point) - 1);
+        if last_seed > i64::MAX as u64 {
+            return Err(err(
+                path,
+                "study.seed_base",
+                format!(
+                    "the seeds {} to {last_seed} pass 2^63 - 1 = {}, the largest seed a scene holds",
+                    sf.study.seed_base,
+                    i64::MAX
+                ),
+            ));
+        }
         if let Some(t) = sf.study.stall_timeout_s {
             if !(t.is_finite() && (1.0..=1e6).contains(&t)) {
                 return Err(err(

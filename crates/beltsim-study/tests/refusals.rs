@@ -108,3 +108,32 @@ fn a_bad_override_or_timer_is_refused_with_its_key() {
         let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
     }
 }
+
+/// A run's seed reaches its scene as a TOML integer, so the study's last seed must be at most
+/// 2^63 - 1: `seed_base = 2^63 - 1` with one seed is accepted, with two it is refused.
+#[test]
+fn seeds_past_the_largest_toml_integer_are_refused() {
+    for (seeds, accepted) in [(1, true), (2, false)] {
+        let p = study(
+            &format!("seed-base-{seeds}"),
+            "[[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [20.0]\n",
+        );
+        let text = std::fs::read_to_string(&p).expect("read").replace(
+            "seeds = 1\n",
+            &format!("seeds = {seeds}\nseed_base = 9223372036854775807\n"),
+        );
+        std::fs::write(&p, text).expect("write");
+        match Plan::load(&p, None) {
+            Ok(plan) => {
+                assert!(accepted, "{seeds} seeds accepted");
+                assert_eq!(plan.runs[0].seed, i64::MAX as u64);
+            }
+            Err(e) => {
+                assert!(!accepted, "{seeds} seeds: {e}");
+                assert_eq!(e.key, "study.seed_base", "{e}");
+                assert!(e.reason.contains("9223372036854775808"), "{e}");
+            }
+        }
+        let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
+    }
+}
