@@ -31,3 +31,4 @@ pub use schema::{
     LimitSpec, Meta, ObstacleMass, ObstacleSpec, OutputSpec, Particles, ProtocolSpec, Scene,
     SchemeSpec, SettleDtName, SettleDtSpec, SizeDraw, WallMass,
 };
+pub use validate::{check_name, MAX_NAME_BYTES};

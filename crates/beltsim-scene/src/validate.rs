@@ -6,6 +6,42 @@ use beltsim_physics as phys;
 use crate::error::SceneError;
 use crate::schema::{DtSpec, Scene};
 
+/// Longest name a scene or a study may have (bytes): it becomes a folder's name with a suffix
+/// (`-seed<seed>`, up to 25 bytes), within the 255 bytes of a file name.
+pub const MAX_NAME_BYTES: usize = 200;
+
+/// Check the name `name` at `key` of `file`: it names an output folder (`out/<name>`, or
+/// `out/<name>-seed<seed>`), so it must be one folder name: no `/`, `\` or NUL, not `.` or
+/// `..`, at most [`MAX_NAME_BYTES`] bytes; empty only where `may_be_empty` (a scene then takes
+/// its file's name).
+pub fn check_name(file: &str, key: &str, name: &str, may_be_empty: bool) -> Result<(), SceneError> {
+    let reason = if name.is_empty() && !may_be_empty {
+        Some("must not be empty".to_string())
+    } else if name == "." || name == ".." {
+        Some(format!("`{name}` cannot name a folder"))
+    } else if let Some(c) = name.chars().find(|c| matches!(c, '/' | '\\' | '\0')) {
+        Some(format!(
+            "`{}` names the output folder and must be one folder name, without {c:?}",
+            name.escape_debug()
+        ))
+    } else if name.len() > MAX_NAME_BYTES {
+        Some(format!(
+            "is {} bytes long; at most {MAX_NAME_BYTES} (it names the output folder)",
+            name.len()
+        ))
+    } else {
+        None
+    };
+    match reason {
+        Some(reason) => Err(SceneError {
+            file: file.to_string(),
+            key: key.to_string(),
+            reason,
+        }),
+        None => Ok(()),
+    }
+}
+
 impl Scene {
     /// Check every value; the first problem found is returned with its key.
     pub fn validate(&self, file: &str) -> Result<(), SceneError> {
@@ -31,6 +67,7 @@ impl Scene {
                 Err(err(key, format!("must be zero or positive, got {v}")))
             }
         };
+        check_name(file, "scene.name", &self.scene.name, true)?;
         // Every number in its range first: what follows computes with them.
         crate::ranges::check(self, file)?;
         let p = &self.particles;

@@ -235,6 +235,12 @@ impl Plan {
                 format!("no scene file at {}", scene_file.display()),
             ));
         }
+        beltsim_scene::check_name(
+            &path.display().to_string(),
+            "study.name",
+            &sf.study.name,
+            false,
+        )?;
         check_sets(path, "study.set", &sf.study.set)?;
         let mut base = sf.study.set.clone();
         let mut seeds = sf.study.seeds;

@@ -1,5 +1,6 @@
 //! Study files refused with the file, the key and the reason: a scene key swept by two axes or
-//! named twice in a zipped one, an override that is not `key=value`, a timer out of range.
+//! named twice in a zipped one, an override that is not `key=value`, a timer out of range, a
+//! name that is not one folder name, seeds past the largest a scene holds.
 
 use std::path::{Path, PathBuf};
 
@@ -71,7 +72,7 @@ fn a_key_swept_twice_is_refused() {
 }
 
 #[test]
-fn a_bad_override_or_timer_is_refused_with_its_key() {
+fn bad_overrides_timers_and_names_are_refused_with_their_keys() {
     let axis = "\n[[axis]]\nkey = \"belt.frequency_hz\"\nvalues = [20.0]\n";
     let cases = [
         (
@@ -99,6 +100,21 @@ fn a_bad_override_or_timer_is_refused_with_its_key() {
             "got 1e-9",
         ),
     ];
+    // The name names the output folder: a path, or nothing, is refused.
+    for (name, reason) in [
+        ("../elsewhere", "must be one folder name, without '/'"),
+        ("", "must not be empty"),
+    ] {
+        let p = study("named", axis);
+        let text = std::fs::read_to_string(&p)
+            .expect("read")
+            .replace("name = \"named\"", &format!("name = {name:?}"));
+        std::fs::write(&p, text).expect("write");
+        let e = Plan::load(&p, None).expect_err(name);
+        assert_eq!(e.key, "study.name", "{name}: {e}");
+        assert!(e.reason.contains(reason), "{name}: {e}");
+        let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
+    }
     for (name, extra, key, reason) in cases {
         // The study's own keys before the axis; a profile's table after them.
         let p = study(name, &format!("{extra}{axis}"));
