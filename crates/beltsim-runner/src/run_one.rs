@@ -67,6 +67,13 @@ pub fn run(
     };
     let out_dir =
         out.unwrap_or_else(|| PathBuf::from("out").join(format!("{name}-seed{}", protocol.seed)));
+    // A study's folder holds its plan: a single run's files there would mix with its results.
+    if out_dir.join(beltsim_study::PLAN_FILE).exists() {
+        return Err(RunError::Input(format!(
+            "{} holds a study's results; give run-one another --out",
+            out_dir.display()
+        )));
+    }
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create the output directory {}", out_dir.display()))?;
 

@@ -88,8 +88,8 @@ fn run_one_writes_results() {
 }
 
 /// Numbers on the command line out of their range are refused before anything runs, with the
-/// option, the value and the range; so are a bench filter that matches no case and a scene
-/// file that is not there (its message without an empty key).
+/// option, the value and the range; so are a bench filter that matches no case, a scene file
+/// that is not there (its message without an empty key) and a run-one into a study's folder.
 #[test]
 fn bad_command_line_values_are_refused_with_the_option_and_the_range() {
     let scene = root().join("configs/paper/scenes/default.toml");
@@ -171,6 +171,21 @@ fn bad_command_line_values_are_refused_with_the_option_and_the_range() {
         assert!(e.contains(want), "{args:?}: {e}");
     }
     assert!(!out.exists(), "nothing is written");
+    // A study's folder is not a single run's: run-one refuses it, and writes nothing there.
+    let study_dir = tmp("bad-args-study");
+    std::fs::create_dir_all(&*study_dir).expect("dir");
+    std::fs::write(study_dir.join("plan.json"), b"{}").expect("plan");
+    let o = beltsim()
+        .arg("run-one")
+        .arg(scene)
+        .arg("--out")
+        .arg(&*study_dir)
+        .output()
+        .expect("run");
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("holds a study's results"), "{e}");
+    assert_eq!(std::fs::read_dir(&*study_dir).expect("list").count(), 1);
     // A folder that is not a study's: the cause said once.
     let o = beltsim().arg("aggregate").arg(dir).output().expect("run");
     let e = String::from_utf8_lossy(&o.stderr);
