@@ -34,20 +34,10 @@ pub struct EnergyLedger {
 }
 
 impl EnergyLedger {
-    /// A fresh ledger at total energy `e0` (`<m> m^2/s^2`), continuing the dissipation of the
-    /// last force evaluation `last` (the belt's work restarts from zero).
-    pub(crate) fn starting_at(e0: f64, last: &Tally) -> Self {
-        Self {
-            e0,
-            prev_dissipated: last.dissipated,
-            ..Self::default()
-        }
-    }
-
     /// A fresh ledger at total energy `e0` (`<m> m^2/s^2`) whose first step's trapezoid starts
     /// from the rates of `start`, the forces at the phase's start (the belt's work and the
-    /// dissipation alike).
-    pub(crate) fn starting_at_rates(e0: f64, start: &Tally) -> Self {
+    /// dissipation alike; the sums restart from zero).
+    pub(crate) fn starting_at(e0: f64, start: &Tally) -> Self {
         Self {
             e0,
             prev_work: start.belt_work,

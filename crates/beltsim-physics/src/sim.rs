@@ -271,10 +271,10 @@ impl Simulation {
         self.steps_per_cycle
     }
 
-    /// Steps of a sampling interval: a cycle's steps over the protocol's samples per cycle
-    /// (at least 1), settling's chunk between its tests.
+    /// Steps of a sampling interval: a cycle's steps over the samples it takes
+    /// ([`Protocol::samples_taken_per_cycle`]), settling's chunk between its tests.
     pub fn steps_per_sample(&self) -> u64 {
-        (self.steps_per_cycle / self.protocol.samples_per_cycle.max(1)).max(1)
+        self.steps_per_cycle / self.protocol.samples_taken_per_cycle(self.steps_per_cycle)
     }
     /// The setup's stability analysis.
     pub fn stability(&self) -> &StabilityReport {
@@ -475,10 +475,11 @@ impl Simulation {
         // throughput at step 1, 0.4% still at step 20). Nothing reads these forces before the
         // next step's evaluation replaces them.
         let start = self.evaluate_forces_with(self.belt_at(0));
-        self.ledger = EnergyLedger::starting_at_rates(self.total_energy(), &start);
+        self.ledger = EnergyLedger::starting_at(self.total_energy(), &start);
     }
 
-    /// Start a fresh energy ledger at the current total energy.
+    /// Start a fresh energy ledger at the current total energy, from the rates of the last
+    /// force evaluation (the belt at rest: at setup and at settling's start).
     fn reset_ledger(&mut self) {
         self.ledger = EnergyLedger::starting_at(self.total_energy(), &self.last_tally);
     }
