@@ -20,25 +20,78 @@ pub fn id_list(ids: &[u32]) -> String {
 
 /// Print the summary table of a study's V_x rows, and where its results are.
 pub fn print_table(results: &Results, dir: &Path) {
-    println!(
-        "{:<6} {:<40} {:>14} {:>12} {:>12} {:>6}",
-        "point", "parameters", "V_x [m/s]", "sem", "sem within", "seeds"
-    );
-    for r in results.rows.iter().filter(|r| r.observable == "vx") {
-        println!(
-            "{:<6} {:<40} {:>14.6} {:>12.6} {:>12.6} {:>6}",
-            r.point,
-            r.params.join(" "),
-            r.mean,
-            r.sem,
-            r.sem_within.unwrap_or(f64::NAN),
-            r.n
-        );
-    }
+    print!("{}", vx_table(results));
     println!(
         "results in {} (results.csv, results.json, vx.png, profile_*.png, study.rrd)",
         dir.display()
     );
+}
+
+/// The V_x rows as a text table: the point, one column per axis headed by its key (one column
+/// "parameters", empty, for a study without axes), the mean (m/s), its standard error across
+/// seeds, the one from the runs' own time averages, and the seeds; "-" where a figure has no
+/// value (one seed). Each column as wide as its widest cell; numbers right-aligned.
+pub fn vx_table(results: &Results) -> String {
+    let number = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.6}")
+        } else {
+            "-".to_string()
+        }
+    };
+    let axes: Vec<&str> = if results.axes.is_empty() {
+        vec!["parameters"]
+    } else {
+        results.axes.iter().map(String::as_str).collect()
+    };
+    let mut header = vec!["point"];
+    header.extend(&axes);
+    header.extend(["V_x [m/s]", "sem", "sem within", "seeds"]);
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    for r in results.rows.iter().filter(|r| r.observable == "vx") {
+        let mut row = vec![r.point.to_string()];
+        row.extend((0..axes.len()).map(|i| r.params.get(i).cloned().unwrap_or_default()));
+        row.extend([
+            number(r.mean),
+            number(r.sem),
+            number(r.sem_within.unwrap_or(f64::NAN)),
+            r.n.to_string(),
+        ]);
+        rows.push(row);
+    }
+    let widths: Vec<usize> = (0..header.len())
+        .map(|c| {
+            rows.iter()
+                .map(|row| row[c].chars().count())
+                .chain([header[c].chars().count()])
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    // The point and the axes' values to the left, the figures to the right.
+    let left = 1 + axes.len();
+    let line = |cells: &[&str]| {
+        let mut s = String::new();
+        for (c, cell) in cells.iter().enumerate() {
+            let w = widths[c];
+            let piece = if c < left {
+                format!("{cell:<w$}")
+            } else {
+                format!("{cell:>w$}")
+            };
+            if c > 0 {
+                s.push_str("  ");
+            }
+            s.push_str(&piece);
+        }
+        s.trim_end().to_string() + "\n"
+    };
+    let mut out = line(&header);
+    for row in &rows {
+        let cells: Vec<&str> = row.iter().map(String::as_str).collect();
+        out.push_str(&line(&cells));
+    }
+    out
 }
 
 /// Print (to stderr) the failed runs and, by task, the missing ones with the command that
@@ -80,4 +133,83 @@ pub fn print_missing(a: &Merged) {
         a.dir.display(),
         a.dir.display()
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::results::Row;
+
+    fn vx_row(point: u32, params: &[&str], mean: f64, sem: f64, n: u64) -> Row {
+        Row {
+            point,
+            params: params.iter().map(|p| p.to_string()).collect(),
+            observable: "vx".into(),
+            z_d: None,
+            mean,
+            sem,
+            mean_cv: None,
+            sem_cv: None,
+            sem_within: Some(0.000437),
+            n,
+            samples: Some(4500),
+        }
+    }
+
+    fn results(axes: &[&str], rows: Vec<Row>) -> Results {
+        Results {
+            study: "s".into(),
+            axes: axes.iter().map(|a| a.to_string()).collect(),
+            seeds: 4,
+            rows,
+            runs: Vec::new(),
+            failed_runs: Vec::new(),
+            missing_runs: Vec::new(),
+            telemetry: None,
+        }
+    }
+
+    #[test]
+    fn the_table_heads_each_axis_with_its_key_and_aligns_the_figures() {
+        let mut rho = vx_row(0, &["12.0", "stratified"], 1.08, 0.04, 4);
+        rho.observable = "rho".into();
+        let r = results(
+            &["belt.frequency_hz", "particles.size_draw"],
+            vec![
+                vx_row(0, &["12.0", "stratified"], 0.000256, 0.000151, 4),
+                rho,
+                vx_row(1, &["120.0", "independent"], 0.247043, f64::NAN, 1),
+            ],
+        );
+        let text = vx_table(&r);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3, "{text}");
+        assert_eq!(
+            lines[0],
+            "point  belt.frequency_hz  particles.size_draw  V_x [m/s]       sem  sem within  seeds"
+        );
+        assert_eq!(
+            lines[1],
+            "0      12.0               stratified            0.000256  0.000151    0.000437      4"
+        );
+        // One seed: no standard error across seeds.
+        assert_eq!(
+            lines[2],
+            "1      120.0              independent           0.247043         -    0.000437      1"
+        );
+    }
+
+    #[test]
+    fn a_study_without_axes_has_an_empty_parameters_column() {
+        let r = results(&[], vec![vx_row(0, &[], 0.1, 0.01, 8)]);
+        let text = vx_table(&r);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "point  parameters  V_x [m/s]       sem  sem within  seeds",
+                "0                   0.100000  0.010000    0.000437      8",
+            ]
+        );
+    }
 }
