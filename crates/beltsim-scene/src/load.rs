@@ -90,6 +90,21 @@ impl Scene {
                 reason: format!("{}{at}", e.message().trim()),
             }
         })?;
+        if let Some(study) = tree.get("study").and_then(toml::Value::as_table) {
+            // A study file given where a scene belongs: say so, rather than "unknown field".
+            let scene = study
+                .get("scene")
+                .and_then(toml::Value::as_str)
+                .map(|s| format!("; its scene is `{s}` (study.scene), relative to the study file"))
+                .unwrap_or_default();
+            return Err(SceneError {
+                file: file.to_string(),
+                key: "study".into(),
+                reason: format!(
+                    "this is a study file, not a scene: run it with `beltsim run {file}`{scene}"
+                ),
+            });
+        }
         for o in overrides {
             apply_override(&mut tree, o)?;
         }
