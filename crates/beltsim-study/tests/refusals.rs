@@ -1,6 +1,7 @@
 //! Study files refused with the file, the key and the reason: a scene key swept by two axes or
 //! named twice in a zipped one, an override that is not `key=value`, a timer out of range, a
-//! name that is not one folder name, seeds past the largest a scene holds.
+//! name that is not one folder name, seeds past the largest a scene holds, a scene file given as
+//! a study.
 
 use std::path::{Path, PathBuf};
 
@@ -152,4 +153,24 @@ fn seeds_past_the_largest_toml_integer_are_refused() {
         }
         let _ = std::fs::remove_dir_all(p.parent().expect("dir"));
     }
+}
+
+#[test]
+fn a_scene_given_as_a_study_is_named_as_one() {
+    let p = scene();
+    let e = Plan::load(&p, None).expect_err("a scene is not a study");
+    assert_eq!(e.key, "study", "{e}");
+    assert!(
+        e.reason.starts_with("this is a scene file, not a study")
+            && e.reason.contains("beltsim run-one"),
+        "{e}"
+    );
+    // A file that is neither keeps the parser's own error.
+    let dir = std::env::temp_dir().join(format!("beltsim-neither-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let q = dir.join("study.toml");
+    std::fs::write(&q, "[studdy]\nname = \"x\"\n").expect("write");
+    let e = Plan::load(&q, None).expect_err("neither");
+    assert!(e.reason.contains("unknown field `studdy`"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
