@@ -99,6 +99,25 @@ pub(super) fn finish(out: &Path, report: &Report<'_>) -> Result<()> {
     Ok(())
 }
 
+/// `v` in scientific notation of `digits` decimals, or "-" where it has no value (NaN: a
+/// column that does not apply to the row, a fit that could not be made).
+fn sci(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$e}")
+    } else {
+        "-".into()
+    }
+}
+
+/// `v` fixed to `digits` decimals, or "-" where it has no value.
+fn fixed(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "-".into()
+    }
+}
+
 fn print_report(out: &Path, r: &Report<'_>) {
     let s = r.summary;
     println!("statistical error of V_x ({} seeds):", s.seeds);
@@ -108,20 +127,30 @@ fn print_report(out: &Path, r: &Report<'_>) {
     );
     for x in r.statistical {
         println!(
-            "  {:>8} {:>10.3} {:>10.2} {:>12.5} {:>12.2e} {:>12.2e} {:>10.3}",
+            "  {:>8} {:>10} {:>10} {:>12} {:>12} {:>12} {:>10}",
             x.window_cycles,
-            x.sim_time_s,
-            x.core_s,
-            x.vx_m_s,
-            x.sem_across_m_s,
-            x.sem_within_m_s,
-            x.rho_rel_sem
+            fixed(x.sim_time_s, 3),
+            fixed(x.core_s, 2),
+            fixed(x.vx_m_s, 5),
+            sci(x.sem_across_m_s, 2),
+            sci(x.sem_within_m_s, 2),
+            fixed(x.rho_rel_sem, 3)
         );
     }
+    let fitted = s.fit_prefactor_m_s.is_finite() && s.fit_exponent.is_finite();
+    let fit = if fitted {
+        format!(
+            "fit sem = {:.3e} T^{:.3} (T in cycles)",
+            s.fit_prefactor_m_s, s.fit_exponent
+        )
+    } else {
+        // The fit takes the windows of 2 cycles or more: 2 and the whole one.
+        "no fit of sem = a T^b (it takes windows of two lengths of 2 cycles or more: --cycles 3 \
+         or more)"
+            .into()
+    };
     println!(
-        "  fit sem = {:.3e} T^{:.3} (T in cycles); correlation time {:.4} s (blocking {})",
-        s.fit_prefactor_m_s,
-        s.fit_exponent,
+        "  {fit}; correlation time {:.4} s (blocking {})",
         s.correlation_time_s,
         if s.blocking_converged {
             "converged"
@@ -129,10 +158,14 @@ fn print_report(out: &Path, r: &Report<'_>) {
             "not converged: a lower bound"
         }
     );
+    let window_fit = if s.projected_window_cycles_fit.is_finite() {
+        format!("{:.0} cycles (fit)", s.projected_window_cycles_fit)
+    } else {
+        "- (no fit)".into()
+    };
     println!(
-        "  target sem {:.2e} m/s: window {:.0} cycles (fit) / {:.0} cycles (1/sqrt(T)) with {} seeds, {:.0} core-s; or {:.0} seeds at {} cycles",
+        "  target sem {:.2e} m/s: window {window_fit} / {:.0} cycles (1/sqrt(T)) with {} seeds, {:.0} core-s; or {:.0} seeds at {} cycles",
         s.target_sem_m_s,
-        s.projected_window_cycles_fit,
         s.projected_window_cycles_sqrt,
         s.seeds,
         s.projected_core_s,
@@ -147,18 +180,31 @@ fn print_report(out: &Path, r: &Report<'_>) {
         );
         for x in rows {
             println!(
-                "  {:<16} {:<7} {:>10.3e} {:>9.0} {:>8} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e}",
+                "  {:<16} {:<7} {:>10} {:>9.0} {:>8} {:>10} {:>10} {:>10} {:>10}",
                 x.case,
                 x.scheme,
-                x.dt_s,
+                sci(x.dt_s, 3),
                 x.steps_per_unit,
                 x.outcome,
-                x.error,
-                x.error2,
-                x.noise,
-                x.wall_s
+                sci(x.error, 2),
+                sci(x.error2, 2),
+                sci(x.noise, 2),
+                sci(x.wall_s, 2)
             );
         }
     }
     println!("written to {}", out.display());
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_number_without_a_value_prints_as_a_dash() {
+        assert_eq!(super::sci(1.2345e-3, 2), "1.23e-3");
+        assert_eq!(super::fixed(0.054017, 5), "0.05402");
+        for v in [f64::NAN, f64::INFINITY] {
+            assert_eq!(super::sci(v, 2), "-");
+            assert_eq!(super::fixed(v, 3), "-");
+        }
+    }
 }
