@@ -51,19 +51,25 @@ pub fn run(path: &Path, set: &[String]) -> AnalysisResult<()> {
         model.belt.peak_speed_x_m_s()
     );
     println!(
-        "contact          Y/<m> = {:.6e} 1/s^2, gamma = {:.6e} 1/s, gamma_s = {:.6e} 1/s, wall mass {:?}",
+        "contact          Y/<m> = {:.6e} 1/s^2, gamma = {:.6e} 1/s, gamma_s = {:.6e} 1/s, wall mass {}",
         model.contact.stiffness_per_s2,
         model.contact.damping_normal_per_s,
         model.contact.damping_shear_per_s,
-        model.wall_mass
+        match model.wall_mass {
+            beltsim_physics::WallMass::Mean => "mean (<m>)",
+            beltsim_physics::WallMass::Infinite => "infinite",
+        }
     );
     if let Some(o) = model.obstacle {
         println!(
-            "obstacle         d_o = {} <d> at ({}, {}) <d>, mass {:?}",
+            "obstacle         d_o = {} <d> at ({}, {}) <d>, mass {}",
             o.diameter_m / d,
             o.x_m / d,
             o.z_m / d,
-            o.mass
+            match o.mass {
+                beltsim_physics::ObstacleMass::FromDiameter => "from-diameter",
+                beltsim_physics::ObstacleMass::Infinite => "infinite",
+            }
         );
     }
     let r = match &report {
