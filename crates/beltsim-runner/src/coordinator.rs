@@ -360,11 +360,20 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
         aggregator::write_results(&dir, &plan, failed.clone(), &skipped, None)?
     };
     if !args.quiet {
-        eprintln!(
-            "study {} finished in {:.1} s",
-            plan.name,
-            started.elapsed().as_secs_f64()
-        );
+        let elapsed = started.elapsed().as_secs_f64();
+        match stop {
+            // The table that follows holds the runs done so far: say so, and how to go on.
+            Some(sig) => eprintln!(
+                "study {} stopped by {} after {elapsed:.1} s: {} runs done, {} to go (the table \
+                 holds the runs done); `beltsim run --resume {}` finishes it",
+                plan.name,
+                sig.name(),
+                results.runs.len(),
+                results.missing_runs.len(),
+                dir.display()
+            ),
+            None => eprintln!("study {} finished in {elapsed:.1} s", plan.name),
+        }
     }
     Ok(Outcome {
         dir,

@@ -8,7 +8,7 @@ use anyhow::Context;
 use beltsim_output::merge::merge_partials;
 use beltsim_output::report::{self, invocation, NotAStudy};
 use beltsim_output::results;
-use beltsim_output::table::{print_missing, print_table};
+use beltsim_output::table::{id_list, print_missing, print_table};
 
 use crate::coordinator;
 use crate::error::{RunError, RunResult};
@@ -29,9 +29,9 @@ pub fn study(args: RunArgs) -> RunResult<()> {
     }
     if !o.results.failed_runs.is_empty() {
         eprintln!(
-            "{} runs failed: {:?}",
+            "{} runs failed after their retries: {} (see runs/run-NNNNN.failed.txt)",
             o.results.failed_runs.len(),
-            o.results.failed_runs
+            id_list(&o.results.failed_runs)
         );
     }
     if let Some(signal) = o.interrupted {

@@ -2,6 +2,7 @@
 //! in-process computation, a worker killed with SIGKILL, a coordinator killed and resumed, two
 //! studies at once, and foreign or malformed messages on a study's service.
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -283,7 +284,23 @@ fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
         let dir = tmp(&format!("sig{name}"));
         let s = study(&dir, "signal", &[30.0, 50.0], 2, 150);
         let out = dir.join("out");
-        let mut child = spawn_study(&s, &out, 2);
+        // The first case prints what a user sees (not --quiet), its stderr into a file.
+        let log = dir.join("stderr.txt");
+        let mut child = if name == "INT" && !group {
+            beltsim()
+                .arg("run")
+                .arg(&s)
+                .arg("--out")
+                .arg(&out)
+                .args(["--jobs", "2"])
+                .stdout(std::process::Stdio::null())
+                .stderr(std::fs::File::create(&log).expect("log"))
+                .process_group(0)
+                .spawn()
+                .expect("spawn study")
+        } else {
+            spawn_study(&s, &out, 2)
+        };
         wait_for("workers", Duration::from_secs(60), || {
             workers_of(&out).len() == 2
         });
@@ -320,6 +337,21 @@ fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
                 .is_empty(),
             "nothing was missing after SIG{name}"
         );
+        if log.exists() {
+            // The end of an interrupted study says so, with the runs done and to go and the
+            // command that finishes it; not that it finished.
+            let text = std::fs::read_to_string(&log).expect("stderr");
+            let missing = partial["missing_runs"].as_array().map_or(0, Vec::len);
+            let done = partial["runs"].as_array().map_or(0, Vec::len);
+            let line = format!("runs done, {missing} to go");
+            assert!(
+                text.contains("study signal stopped by SIGINT after")
+                    && text.contains(&format!("{done} {line}"))
+                    && text.contains(&format!("beltsim run --resume {}", out.display()))
+                    && !text.contains("finished in"),
+                "{text}"
+            );
+        }
         resume(&out);
         let done = results_json(&out);
         assert_eq!(done["missing_runs"].as_array().map(Vec::len), Some(0));
