@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use beltsim_output::atomic::Batch;
+use beltsim_output::figures::run::run_figures;
 use beltsim_output::progress::Bar;
 use beltsim_output::summary::{self, Summary};
 use beltsim_physics::{Event, Phase, Simulation};
@@ -43,13 +44,15 @@ struct Derived {
 /// Run the scene at `path` with overrides `set` (and `seed`, which overrides
 /// `protocol.seed`) into `out` (default `out/<scene name>-seed<seed>`): `result.json`,
 /// `profiles.csv`, `series.csv`, `blocks.csv`, and where recorded `trajectory.csv` and
-/// `snapshots.csv`.
+/// `snapshots.csv`; with `figures`, then the run's figures
+/// ([`beltsim_output::figures::run::run_figures`]), once its results are written.
 pub fn run(
     path: &Path,
     seed: Option<u64>,
     set: &[String],
     out: Option<PathBuf>,
     quiet: bool,
+    figures: bool,
 ) -> RunResult<()> {
     let mut overrides = set.to_vec();
     if let Some(s) = seed {
@@ -171,6 +174,22 @@ pub fn run(
         result.particle_steps_per_s
     );
     println!("results in {}", out_dir.display());
+    if figures {
+        // After result.json: a figure that cannot be drawn loses none of the results.
+        let written =
+            run_figures(&out_dir, &name, protocol.seed, &model, &output, &s).map_err(|e| {
+                RunError::Internal(e.context(format!(
+                    "the results are in {}, but a figure failed",
+                    out_dir.display()
+                )))
+            })?;
+        let names: Vec<String> = written
+            .iter()
+            .filter_map(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .collect();
+        println!("figures: {} (and .svg)", names.join(", "));
+    }
     Ok(())
 }
 

@@ -49,6 +49,10 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Also draw the run's figures (PNG and SVG): V_x per cycle, rho(z), u_x(z), and the
+        /// snapshot and trajectories where the scene records them.
+        #[arg(long)]
+        figures: bool,
     },
     /// Run a study: points x seeds as worker processes, live telemetry, ensemble statistics.
     Run {
@@ -217,7 +221,10 @@ fn main() -> ExitCode {
             set,
             out,
             quiet,
-        } => run_result(beltsim_runner::run_one::run(&scene, seed, &set, out, quiet)),
+            figures,
+        } => run_result(beltsim_runner::run_one::run(
+            &scene, seed, &set, out, quiet, figures,
+        )),
         Command::Run {
             study,
             jobs,

@@ -9,6 +9,18 @@ fn tmp(name: &str) -> common::Scratch {
     common::Scratch::absent("cli", name)
 }
 
+/// `beltsim run-one --quiet --seed 3 EXTRA --out OUT` of the tiny scene, run to its end.
+fn tiny_run_one(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    beltsim()
+        .args(["run-one", "--quiet", "--seed", "3"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .arg(root().join("tests/scenes/good/tiny.toml"))
+        .output()
+        .expect("run")
+}
+
 #[test]
 fn check_prints_the_derived_numbers() {
     let o = beltsim()
@@ -31,12 +43,7 @@ fn check_prints_the_derived_numbers() {
 #[test]
 fn run_one_writes_results() {
     let out = tmp("run");
-    let o = beltsim()
-        .args(["run-one", "--quiet", "--seed", "3", "--out"])
-        .arg(&out)
-        .arg(root().join("tests/scenes/good/tiny.toml"))
-        .output()
-        .expect("run");
+    let o = tiny_run_one(&out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("V_x ="), "{stdout}");
@@ -72,19 +79,89 @@ fn run_one_writes_results() {
     assert!((total - 60.0 * (1.0 - outside)).abs() < 1e-6, "{total}");
     let csv = std::fs::read_to_string(out.join("profiles.csv")).expect("csv");
     assert_eq!(csv.lines().count(), 13);
+    // Figures only when asked for (`--figures`, below).
+    let pngs = std::fs::read_dir(&out)
+        .expect("list")
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "png"))
+        .count();
+    assert_eq!(pngs, 0);
     // A rerun with the same seed writes the same numbers.
     let out2 = tmp("run2");
-    let o2 = beltsim()
-        .args(["run-one", "--quiet", "--seed", "3", "--out"])
-        .arg(&out2)
-        .arg(root().join("tests/scenes/good/tiny.toml"))
-        .output()
-        .expect("run");
+    let o2 = tiny_run_one(&out2, &[]);
     assert!(o2.status.success());
     assert_eq!(
         std::fs::read(out.join("series.csv")).expect("a"),
         std::fs::read(out2.join("series.csv")).expect("b")
     );
+}
+
+/// Width and height of a PNG file, from its header (`IHDR`, the first chunk).
+fn png_size(path: &std::path::Path) -> (u32, u32) {
+    let b = std::fs::read(path).expect("png");
+    assert_eq!(
+        &b[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is no PNG",
+        path.display()
+    );
+    assert_eq!(&b[12..16], b"IHDR");
+    let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    (be(16), be(20))
+}
+
+#[test]
+fn run_one_draws_its_figures_when_asked() {
+    let out = tmp("figures");
+    let o = tiny_run_one(&out, &["--figures"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(
+            "figures: vx_cycles.png, profile_rho.png, profile_ux.png, snapshot.png, \
+             trajectory.png (and .svg)"
+        ),
+        "{stdout}"
+    );
+    for f in ["vx_cycles", "profile_rho", "profile_ux"] {
+        assert_eq!(png_size(&out.join(format!("{f}.png"))), (960, 640), "{f}");
+        assert!(out.join(format!("{f}.svg")).is_file(), "{f}.svg");
+    }
+    for f in ["snapshot", "trajectory"] {
+        let (w, h) = png_size(&out.join(format!("{f}.png")));
+        assert!(w > 0 && h > 0, "{f}");
+    }
+    // The V_x figure: 3 transient and 8 averaged cycles, and the window's mean in its legend,
+    // to the decimals of its error.
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("read"))
+            .expect("json");
+    let (vx, sem) = (
+        v["vx"]["mean_m_s"].as_f64().expect("vx"),
+        v["vx"]["sem_m_s"].as_f64().expect("sem"),
+    );
+    let decimals = (1 - sem.log10().floor() as i32).max(0) as usize;
+    let legend = format!("mean {vx:.decimals$} ± {sem:.decimals$} m/s").replace('-', "\u{2212}");
+    let svg = std::fs::read_to_string(out.join("vx_cycles.svg")).expect("svg");
+    for text in [
+        "tiny, seed 3: V_x per belt cycle, f = 40 Hz",
+        "transient",
+        "averaged",
+    ] {
+        assert!(svg.contains(text), "{text} not in vx_cycles.svg");
+    }
+    assert!(svg.contains(&legend), "{legend} not in vx_cycles.svg");
+    // The same run's results as without figures.
+    let plain = tmp("no-figures");
+    let o = tiny_run_one(&plain, &[]);
+    assert!(o.status.success());
+    for f in ["series.csv", "profiles.csv", "blocks.csv", "snapshots.csv"] {
+        assert_eq!(
+            std::fs::read(out.join(f)).expect("a"),
+            std::fs::read(plain.join(f)).expect("b"),
+            "{f}"
+        );
+    }
 }
 
 /// Numbers on the command line out of their range are refused before anything runs, with the

@@ -10,7 +10,8 @@ use beltsim_output::record::record_path;
 mod common;
 
 use common::{
-    beltsim, kill9, results_json, resume, signal, spawn_study, study, wait_for, workers_of,
+    beltsim, kill9, results_json, resume, signal, spawn_study, spawn_study_loud, study, wait_for,
+    workers_of,
 };
 
 fn tmp(name: &str) -> common::Scratch {
@@ -57,16 +58,7 @@ fn a_stopped_worker_is_killed_by_the_watchdog_and_its_run_retried() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let out = dir.join("out");
-    let child = beltsim()
-        .arg("run")
-        .arg(&s)
-        .arg("--out")
-        .arg(&out)
-        .args(["--jobs", "2"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn");
+    let child = spawn_study_loud(&s, &out, 2, std::process::Stdio::piped());
     let mut victim = None;
     wait_for("worker of run 1", Duration::from_secs(60), || {
         victim = workers_of(&out).into_iter().find(|&(_, r)| r == 1);

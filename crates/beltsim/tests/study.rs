@@ -2,7 +2,6 @@
 //! in-process computation, a worker killed with SIGKILL, a coordinator killed and resumed, two
 //! studies at once, and foreign or malformed messages on a study's service.
 
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -18,8 +17,8 @@ use beltsim_telemetry::{Header, RawSender, KIND_BLOCK, KIND_PROGRESS, WIRE_VERSI
 mod common;
 
 use common::{
-    beltsim, kill9, results_json, resume, root, signal, signal_group, spawn_study, study,
-    study_over, wait_for, workers_of,
+    beltsim, kill9, results_json, resume, root, signal, signal_group, spawn_study,
+    spawn_study_loud, study, study_over, wait_for, workers_of,
 };
 
 fn tmp(name: &str) -> common::Scratch {
@@ -287,17 +286,12 @@ fn a_signal_stops_the_study_cleanly_with_its_code_and_resume_finishes_it() {
         // The first case prints what a user sees (not --quiet), its stderr into a file.
         let log = dir.join("stderr.txt");
         let mut child = if name == "INT" && !group {
-            beltsim()
-                .arg("run")
-                .arg(&s)
-                .arg("--out")
-                .arg(&out)
-                .args(["--jobs", "2"])
-                .stdout(std::process::Stdio::null())
-                .stderr(std::fs::File::create(&log).expect("log"))
-                .process_group(0)
-                .spawn()
-                .expect("spawn study")
+            spawn_study_loud(
+                &s,
+                &out,
+                2,
+                std::fs::File::create(&log).expect("log").into(),
+            )
         } else {
             spawn_study(&s, &out, 2)
         };

@@ -4,10 +4,12 @@
 //! trajectories (Figs. 4, 7a), drawn by [`crate::plot`] as PNG and SVG.
 
 pub mod labels;
+pub mod run;
 
 use std::path::Path;
 
 use anyhow::Result;
+use beltsim_physics::RunOutput;
 use beltsim_study::{Plan, Point};
 use rayon::prelude::*;
 
@@ -292,16 +294,53 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
     else {
         return Ok(());
     };
-    let d = rec.mean_diameter_m;
-    let l = rec.width_m / d;
     let label = short_label(p, 0);
     let label = if label.is_empty() {
         String::new()
     } else {
         format!(", {label}")
     };
+    pictures(
+        &Pictured {
+            head: format!("{}{label}", plan.name),
+            seed: rec.run.seed,
+            mean_diameter_m: rec.mean_diameter_m,
+            width_m: rec.width_m,
+            obstacle_m: rec.obstacle_m,
+            output: &rec.output,
+        },
+        &dir.join(format!("snapshot_point_{:03}.png", p.index)),
+        &dir.join(format!("trajectory_point_{:03}.png", p.index)),
+    )
+}
+
+/// One run, as its pictures need it.
+#[derive(Debug)]
+pub struct Pictured<'a> {
+    /// The titles' first words: the study or scene and what sets the run apart.
+    pub head: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// `<d>` (m): the pictures' unit of length.
+    pub mean_diameter_m: f64,
+    /// Cell width L (m).
+    pub width_m: f64,
+    /// The obstacle's centre x, z and diameter (m), if any.
+    pub obstacle_m: Option<[f64; 3]>,
+    /// What the run recorded: its last snapshot and its trajectory are drawn.
+    pub output: &'a RunOutput,
+}
+
+/// The snapshot (the last one recorded: discs coloured by speed, velocity arrows) and the
+/// trajectories over one cycle of a run, where it recorded them, into `snapshot_png` and
+/// `trajectory_png` (each with its `.svg`); a cell wider than 60 `<d>` in a window of that
+/// width, centred on the obstacle where there is one, which the title names.
+pub fn pictures(run: &Pictured<'_>, snapshot_png: &Path, trajectory_png: &Path) -> Result<()> {
+    let d = run.mean_diameter_m;
+    let l = run.width_m / d;
+    let head = &run.head;
     // The obstacle in <d>, and the title's word for it.
-    let obstacle = rec.obstacle_m.map(|[x, z, o]| [x / d, z / d, 0.5 * o / d]);
+    let obstacle = run.obstacle_m.map(|[x, z, o]| [x / d, z / d, 0.5 * o / d]);
     let grey = obstacle.map_or(String::new(), |o| {
         format!(
             ", obstacle d_o = {} ⟨d⟩ in grey",
@@ -321,7 +360,7 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
             labels::number(l, "")
         )
     });
-    if let Some(s) = rec.output.snapshots.last() {
+    if let Some(s) = run.output.snapshots.last() {
         let speed = |k: usize| s.vx_m_s[k].hypot(s.vz_m_s[k]);
         let n = s.x_m.len();
         let mut frame = plot::Frame {
@@ -360,18 +399,17 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
             })
             .collect();
         plot::write_frame_png(
-            &dir.join(format!("snapshot_point_{:03}.png", p.index)),
+            snapshot_png,
             &format!(
-                "{}{label}{grey}{part}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
-                plan.name,
+                "{head}{grey}{part}\nsnapshot at cycle {}, seed {}; arrows: {ARROW_D} ⟨d⟩ = {} m/s",
                 s.cycle,
-                rec.run.seed,
+                run.seed,
                 labels::number(vmax, "m/s")
             ),
             &frame,
         )?;
     }
-    if let Some(t) = &rec.output.trajectory {
+    if let Some(t) = &run.output.trajectory {
         let discs = t.x_m.first().map_or(0, Vec::len);
         let frame = plot::Frame {
             width_d: l,
@@ -391,10 +429,10 @@ fn frames(dir: &Path, plan: &Plan, p: &Point) -> Result<()> {
             window_d: window,
         };
         plot::write_frame_png(
-            &dir.join(format!("trajectory_point_{:03}.png", p.index)),
+            trajectory_png,
             &format!(
-                "{}{label}{grey}{part}\ntrajectories over one cycle, every {} steps, seed {}",
-                plan.name, t.every_steps, rec.run.seed
+                "{head}{grey}{part}\ntrajectories over one cycle, every {} steps, seed {}",
+                t.every_steps, run.seed
             ),
             &frame,
         )?;

@@ -3,7 +3,7 @@
 
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The repository root.
@@ -178,6 +178,22 @@ pub fn spawn_study(study: &Path, out: &Path, jobs: usize) -> Child {
         .arg(out)
         .args(["--jobs", &jobs.to_string(), "--quiet"])
         // A group of its own, so that `signal_group` reaches the study and not the tests.
+        .process_group(0)
+        .spawn()
+        .expect("spawn study")
+}
+
+/// [`spawn_study`] as a user runs it: not quiet, its stdout dropped and its stderr (progress,
+/// warnings, the closing lines) into `stderr`.
+pub fn spawn_study_loud(study: &Path, out: &Path, jobs: usize, stderr: Stdio) -> Child {
+    beltsim()
+        .arg("run")
+        .arg(study)
+        .arg("--out")
+        .arg(out)
+        .args(["--jobs", &jobs.to_string()])
+        .stdout(Stdio::null())
+        .stderr(stderr)
         .process_group(0)
         .spawn()
         .expect("spawn study")
