@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The test command: formatting, lints (warnings denied), the kernel's dependency rule, every
-# test of the workspace, the Rerun recordings, a smoke run of the benchmark against LAMMPS
+# The test command: formatting, lints and docs (warnings denied), the kernel's dependency rule,
+# every test of the workspace, the Rerun recordings, a smoke run of the benchmark against LAMMPS
 # (tools/bench_lammps.sh --quick) and a study on a real Slurm (tools/slurm_test.sh, which needs
 # root). Run from anywhere; exits non-zero on the first failure.
 set -euo pipefail
@@ -11,6 +11,9 @@ cargo fmt --all -- --check
 
 echo "== cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+
+echo "== cargo doc -D warnings: every crate's documentation builds, its links resolve"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 
 echo "== the physics kernel depends on no I/O, CLI or telemetry crate"
 forbidden='^(iceoryx2|rerun|clap|bincode|toml|serde_json|rayon|anyhow)( |$)'

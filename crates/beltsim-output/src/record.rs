@@ -101,8 +101,9 @@ pub fn failure_path(dir: &Path, run: u32) -> PathBuf {
 }
 
 impl RunRecord {
-    /// Write atomically ([`write_atomic`]): a killed worker leaves either the whole record or
-    /// none; a record torn some other way fails its checksum and is redone on resume.
+    /// Write atomically ([`crate::atomic::write_atomic`]): a killed worker leaves either the
+    /// whole record or none; a record torn some other way fails its checksum and is redone on
+    /// resume.
     pub fn save(&self, dir: &Path) -> Result<PathBuf> {
         let path = record_path(dir, self.run.id);
         envelope::save(&path, self, RECORD_VERSION, "run record")?;

@@ -9,7 +9,7 @@
 //!   point once it has finished, on the first swept axis' timeline (and `point`);
 //! - `transport/running/point_NNN`: a point's V_x over its runs so far, on `wall_time` and the
 //!   first swept axis' timeline;
-//! - `profiles/{rho,ux}/point_NNN/{mean,minus_sem,plus_sem}`: density (1/<d>^2) and u_x (mm/s) of a
+//! - `profiles/{rho,ux}/point_NNN/{mean,minus_sem,plus_sem}`: density (`1/<d>^2`) and u_x (mm/s) of a
 //!   finished point against the height, on the `z` timeline;
 //! - `runs/{progress,failed,retries}`: one bar per run, static (the latest state);
 //! - `runs/count/{done,failed}`: on `wall_time`;
@@ -412,7 +412,7 @@ impl Recorder {
         Ok(())
     }
 
-    /// A point's profiles against the bin centres `z_d` (`<d>`): density (1/<d>^2) and u_x
+    /// A point's profiles against the bin centres `z_d` (`<d>`): density (`1/<d>^2`) and u_x
     /// (m/s, logged in mm/s), each `(mean, sem)`; bins with a NaN mean are left out.
     pub fn profiles(
         &self,

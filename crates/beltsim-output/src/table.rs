@@ -9,7 +9,7 @@ use crate::results::Results;
 /// Runs listed in a report before it says "and N more".
 const SHOWN: usize = 12;
 
-/// `1, 2, 3` for at most [`SHOWN`] ids, then "and N more".
+/// `1, 2, 3` for at most 12 ids, then "and N more".
 pub fn id_list(ids: &[u32]) -> String {
     let mut s: Vec<String> = ids.iter().take(SHOWN).map(u32::to_string).collect();
     if ids.len() > SHOWN {

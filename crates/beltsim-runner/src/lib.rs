@@ -6,7 +6,7 @@
 //! ([`worker`], the same binary) and an aggregator process ([`aggregator`], with its live state
 //! in [`live`]) that it steers with typed [`command`]s; adaptive ensembles ([`adaptive`]); the
 //! Slurm launcher ([`slurm`]); the commands' front doors ([`launch`]) and the ensemble
-//! benchmarks ([`bench`]). Failures are typed ([`error`]).
+//! benchmarks ([`mod@bench`]). Failures are typed ([`error`]).
 //!
 //! Workers persist their run records before they announce their end: the results come from
 //! the records ([`beltsim_output`]), telemetry is for watching.

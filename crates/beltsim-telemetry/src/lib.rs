@@ -8,7 +8,7 @@
 //!
 //! Overflow is safe (a slow aggregator never blocks a worker); every message carries a sequence
 //! number per run and attempt, so the aggregator detects and counts any loss ([`Counters`]);
-//! [`validate`] checks each message against the study it claims to belong to.
+//! [`fn@validate`] checks each message against the study it claims to belong to.
 
 #![forbid(unsafe_code)]
 

@@ -6,6 +6,8 @@
 //! [`exit_code`], the one place where exit codes are decided.
 
 #![forbid(unsafe_code)]
+// The commands' doc comments are their `--help` text, which shows `<name>` as written.
+#![allow(rustdoc::invalid_html_tags)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -11,6 +11,8 @@ use beltsim_study::Plan;
 use crate::error::{AnalysisError, AnalysisResult};
 
 /// Options of `beltsim convergence`.
+// The fields' doc comments are the command's `--help` text, which shows `<name>` as written.
+#[allow(rustdoc::invalid_html_tags)]
 #[derive(Clone, Debug, clap::Args)]
 pub struct Args {
     /// Scene or study file (a study gives its scene, its overrides and its first point).
