@@ -84,6 +84,8 @@ pub fn run_figures(
             y: ya,
         },
     ];
+    // A protocol without a transient has no transient curve (nor a legend entry for one).
+    curves.retain(|c| !c.x.is_empty());
     if let (Some(a), Some(b)) = (xa.first(), xa.last()) {
         // The window's mean as a level line across it, its standard error at both ends.
         curves.push(Curve {
