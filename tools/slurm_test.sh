@@ -8,12 +8,12 @@
 #   2. a failed array task (one task of 3 cancelled before it runs) is reported by the aggregate
 #      job (missing runs by task, exit code 3), and `beltsim run --resume DIR --launcher slurm`
 #      resubmits that task alone and finishes the study, again equal to the local run;
-#   3. array tasks with a time limit (1 minute) shorter than their runs (about 130 s) are
+#   3. array tasks with a time limit (1 minute) shorter than their runs (about 160 s) are
 #      signalled, their workers save checkpoints, and `--resume DIR --launcher slurm` continues
 #      every run from its checkpoint to the results of a local run, to the bit.
 # If Slurm cannot start here, it fails loudly with the daemons' logs: it never passes by skipping.
 # Stops the daemons it started and removes its slurm.conf at the end. Run from anywhere, as root;
-# about five minutes.
+# about seven minutes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -224,19 +224,20 @@ compare "$out" || die "the resumed Slurm study's results differ from the local r
 
 # --- a time limit shorter than the runs: signalled, checkpointed, resumed to the same bits ----
 echo "== a task past its time limit saves checkpoints; --resume --launcher slurm continues them"
-# Two runs of the paper's scene of about 130 s each (one per task, one CPU each), sized with the
-# kernel at about 1e8 particle-steps/s (14000 cycles, 100 s before the kernel got 1.3x faster,
-# once ended inside the limit); the tasks get 1 minute and SIGTERM 30 s before it (Slurm may
-# send it up to a minute early, and at the limit it sends SIGTERM to every process of the job
-# anyway).
+# Two runs of the paper's scene of about 160 s each (one per task, one CPU each), sized with the
+# kernel at about 1.2e8 particle-steps/s (48000 cycles); the tasks get 1 minute and SIGTERM 30 s
+# before it (Slurm may send it up to a minute early, and at the limit it sends SIGTERM to every
+# process of the job anyway). Slurm enforces the limit up to about a minute late: runs of
+# 14000 cycles (100 s at the time) and of 24000 (80 s with a faster kernel) each once ended
+# inside it.
 cat >"$work/long.toml" <<EOF
 [study]
 name = "long"
 scene = "$PWD/configs/paper/scenes/default.toml"
 seeds = 2
-set = ["protocol.transient_cycles=2", "protocol.average_cycles=24000", "output.bin_count=15"]
+set = ["protocol.transient_cycles=2", "protocol.average_cycles=48000", "output.bin_count=15"]
 EOF
-echo "-- a local run of the same study (about 130 s)"
+echo "-- a local run of the same study (about 160 s)"
 "$exe" run "$work/long.toml" --out "$work/long-local" --jobs 2 --quiet
 out="$work/long"
 timeout 600 "$exe" run "$work/long.toml" --out "$out" --launcher slurm --tasks 2 --wait --quiet \
@@ -247,7 +248,7 @@ grep -q "SIGTERM: the workers save a checkpoint and stop" "$out"/slurm/task-*.lo
 grep -q "checkpoint saved; the run continues from shaking cycle" "$out"/slurm/task-*.log ||
     die "the workers did not report their checkpoints"
 for r in 0 1; do
-    [ ! -e "$out/runs/run-0000$r.bin" ] || die "run $r ended inside the time limit: make the runs longer"
+    [ ! -e "$out/runs/run-0000$r.bin" ] || { logs; die "run $r ended inside the time limit: make the runs longer"; }
     [ -s "$out/runs/run-0000$r.ckpt" ] || die "run $r left no checkpoint"
 done
 timeout 600 "$exe" run --resume "$out" --launcher slurm --wait --quiet ||
