@@ -11,9 +11,10 @@ pub fn load(path: &Path, set: &[String]) -> AnalysisResult<Scene> {
     Ok(Scene::load(path, set)?.scene)
 }
 
-/// Estimated wall time (s) of a run at the measured speed of this kernel on a 2-core machine
-/// (about 4e7 particle-steps per second for the paper's scene, one thread).
-pub const PARTICLE_STEPS_PER_S: f64 = 4e7;
+/// The speed (particle-steps per second, one thread) that `check`'s estimate of a run's wall
+/// time assumes: the kernel's on the slowest machine of its benchmark log (a 2-core AMD EPYC of
+/// the Zen 3 family: 8.1e7 at N = 200, 7.4e7 at N = 20000; the Zen 5 machine runs 1.2e8).
+pub const PARTICLE_STEPS_PER_S: f64 = 8e7;
 
 /// Print the scene's derived numbers; a scene that fails validation or its stability check
 /// is [`AnalysisError::Input`].

@@ -17,9 +17,11 @@ use beltsim_runner::{RunError, RunResult};
 use beltsim_study::Share;
 use clap::{Parser, Subcommand, ValueEnum};
 
-/// Granular discs on a vibrating conveyor belt (Gallas, Herrmann & Sokolowski 1993).
+/// Granular discs on a vibrating conveyor belt (Gallas, Herrmann & Sokołowski 1993): single
+/// runs, ensemble studies with live telemetry and error bars, convergence and benchmarks.
+// `about` is this doc comment, not the crate's description (which speaks of the code).
 #[derive(Debug, Parser)]
-#[command(name = "beltsim", version, about)]
+#[command(name = "beltsim", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
