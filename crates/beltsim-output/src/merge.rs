@@ -79,6 +79,18 @@ pub fn load_partials(dir: &Path, plan: &Plan) -> Result<Vec<Partial>> {
     let entries = match std::fs::read_dir(&pdir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if dir.join("results.json").is_file() {
+                // A study run on one machine writes its results itself, and no partials.
+                bail!(
+                    "{} does not exist: this study was not run in shares (--launcher slurm, \
+                     --share) but on one machine, which writes its results itself; \
+                     `beltsim run --resume {}` finishes it where runs are missing, \
+                     `beltsim report {}` writes its report again",
+                    pdir.display(),
+                    dir.display(),
+                    dir.display()
+                )
+            }
             bail!(
                 "{} does not exist: no task of this study has written its partial aggregate yet",
                 pdir.display()

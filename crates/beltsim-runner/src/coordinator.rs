@@ -149,6 +149,8 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
 
     let mut queue: VecDeque<(u32, u32)> = VecDeque::new();
     let mut adaptive = Adaptive::new(&plan);
+    // Runs with a record already (a resumed study): kept, not run again.
+    let mut recorded = 0usize;
     for r in plan.runs.iter().filter(|r| in_share(args.share, r.id)) {
         let _ = std::fs::remove_file(failure_path(&dir, r.id));
         if !adaptive.scheduled(&plan, r.id) {
@@ -156,7 +158,10 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
         }
         match RunRecord::load(&dir, r) {
             // A worker killed after its record and before it removed its checkpoint left it.
-            Ok(Some(_)) => checkpoint::remove(&dir, r.id),
+            Ok(Some(_)) => {
+                recorded += 1;
+                checkpoint::remove(&dir, r.id);
+            }
             Ok(None) => {
                 queue.push_back((r.id, 0));
                 adaptive.outstanding[r.point as usize] += 1;
@@ -179,6 +184,13 @@ pub fn run(args: &RunArgs) -> RunResult<Outcome> {
         }
     }
 
+    if recorded > 0 && !args.quiet {
+        eprintln!(
+            "{}: {recorded} runs have their records already and are kept; {} to run",
+            plan.name,
+            queue.len()
+        );
+    }
     let exe = std::env::current_exe().context("cannot find the beltsim executable")?;
     let mut agg = start_aggregator(&exe, &dir, &info, args)?;
 

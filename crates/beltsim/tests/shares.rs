@@ -52,6 +52,16 @@ fn shares_merge_into_the_local_results_bit_for_bit() {
         &["run", "--quiet", "--jobs", "2"],
         &[&s, Path::new("--out"), &local],
     ));
+    // The local study has no partial aggregates: `aggregate` says what it is and what to use.
+    let o = beltsim(&["aggregate"], &[&local]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("this study was not run in shares")
+            && e.contains(&format!("beltsim run --resume {}", local.display()))
+            && e.contains(&format!("beltsim report {}", local.display())),
+        "{e}"
+    );
     let split = dir.join("split");
     ok(share(&s, &split, "0/3", true));
     assert!(
@@ -139,6 +149,20 @@ fn shares_merge_into_the_local_results_bit_for_bit() {
     assert!(
         e.contains("task-0001.bin") && e.contains("another plan"),
         "{e}"
+    );
+    // The local study resumed though complete: every run kept, none run again, the same
+    // results (its telemetry counters are this invocation's, so after the comparisons above).
+    let before = std::fs::read(local.join("results.csv")).expect("results");
+    let o = beltsim(&["run", "--resume"], &[&local]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("shares: 9 runs have their records already and are kept; 0 to run"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read(local.join("results.csv")).expect("again"),
+        before
     );
 }
 
