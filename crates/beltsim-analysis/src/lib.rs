@@ -2,8 +2,8 @@
 //!
 //! Analyses of the model rather than studies of the belt: a scene's derived numbers and
 //! stability margins ([`check`]), error against run time (statistical and integration error,
-//! [`convergence`]), and the kernel's speed ([`mod@bench`]). Each runs in one process, with threads
-//! where seeds are independent.
+//! [`convergence`]), and the kernel's speed ([`mod@bench`]). Each runs in one process, with
+//! threads where seeds are independent.
 
 #![forbid(unsafe_code)]
 

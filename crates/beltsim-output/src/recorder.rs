@@ -5,12 +5,12 @@
 //!
 //! Entity layout of a study (velocities in mm/s, lengths in `<d>`; [`crate::blueprint`] names
 //! the timelines and the paths):
-//! - `transport/vx/series_KK/{mean,minus_sem,plus_sem}`: V_x, mean and mean +- standard error, of each
-//!   point once it has finished, on the first swept axis' timeline (and `point`);
+//! - `transport/vx/series_KK/{mean,minus_sem,plus_sem}`: V_x, mean and mean +- standard error,
+//!   of each point once it has finished, on the first swept axis' timeline (and `point`);
 //! - `transport/running/point_NNN`: a point's V_x over its runs so far, on `wall_time` and the
 //!   first swept axis' timeline;
-//! - `profiles/{rho,ux}/point_NNN/{mean,minus_sem,plus_sem}`: density (`1/<d>^2`) and u_x (mm/s) of a
-//!   finished point against the height, on the `z` timeline;
+//! - `profiles/{rho,ux}/point_NNN/{mean,minus_sem,plus_sem}`: density (`1/<d>^2`) and u_x
+//!   (mm/s) of a finished point against the height, on the `z` timeline;
 //! - `runs/{progress,failed,retries}`: one bar per run, static (the latest state);
 //! - `runs/count/{done,failed}`: on `wall_time`;
 //! - `runs/{kinetic,max_overlap,energy_residual}/run_NNNNN`: per block (the residual per

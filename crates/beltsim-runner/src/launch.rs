@@ -29,7 +29,7 @@ pub fn study(args: RunArgs) -> RunResult<()> {
     }
     if !o.results.failed_runs.is_empty() {
         eprintln!(
-            "{} runs failed after their retries: {} (see runs/run-NNNNN.failed.txt)",
+            "{} runs failed: {} (each one's reason in runs/run-NNNNN.failed.txt)",
             o.results.failed_runs.len(),
             id_list(&o.results.failed_runs)
         );
