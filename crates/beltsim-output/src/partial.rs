@@ -72,7 +72,8 @@ pub struct Partial {
     /// What each of the share's runs with a record adds to its point's statistics, in run order: replayed in run
     /// order over all partials, they give the statistics a local study computes, bit for bit.
     pub contributions: Vec<Contribution>,
-    /// The share's runs that failed after their retries.
+    /// The share's runs that failed: stopped by a guard, or lost (crashed, killed, stalled) on
+    /// every attempt.
     pub failed: Vec<u32>,
     /// The share's runs without a record that did not fail (the task was interrupted).
     pub missing: Vec<u32>,

@@ -99,7 +99,7 @@ pub struct Results {
     pub rows: Vec<Row>,
     /// Every run with a record.
     pub runs: Vec<RunRow>,
-    /// Runs that failed after their retries.
+    /// Runs that failed: stopped by a guard, or lost (crashed, killed, stalled) on every attempt.
     pub failed_runs: Vec<u32>,
     /// Runs whose records are missing (study interrupted).
     pub missing_runs: Vec<u32>,

@@ -100,7 +100,7 @@ pub fn print_missing(a: &Merged) {
     let r = &a.results;
     if !r.failed_runs.is_empty() {
         eprintln!(
-            "{} runs failed after their retries: {} (see runs/run-NNNNN.failed.txt)",
+            "{} runs failed: {} (each one's reason in runs/run-NNNNN.failed.txt)",
             r.failed_runs.len(),
             id_list(&r.failed_runs)
         );
