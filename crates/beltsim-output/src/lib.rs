@@ -1,13 +1,15 @@
 //! # beltsim-output
 //!
-//! Everything beltsim computes from finished runs and writes for people: the per-run figures
-//! every consumer reads the same way ([`run_metrics`]), run-one's summary and CSV files
-//! ([`summary`]), the run records a study's workers persist ([`record`]) and their checkpoints ([`checkpoint`]), the mergeable
-//! ensemble statistics of a point ([`point_stats`]), a study's results files ([`results`]),
-//! the partial aggregates of a study run in shares and their merge ([`partial`], [`merge`]),
-//! figures ([`plot`], [`figures`]), the study's self-contained HTML report ([`report`]), the Rerun recording ([`recorder`], [`study_log`]) and its viewer layout ([`blueprint`]), the
-//! terminal progress ([`progress`]) and end-of-study tables ([`table`]), CSV of serde rows
-//! ([`tabular`]), and the one atomic file writer ([`atomic`]). The only crate of the workspace that depends on rerun.
+//! Everything beltsim computes from finished runs and writes for people: the per-run figures every
+//! consumer reads the same way ([`run_metrics`]), run-one's summary and CSV files ([`summary`]),
+//! the run records a study's workers persist ([`record`]) and their checkpoints ([`checkpoint`]),
+//! the mergeable ensemble statistics of a point ([`point_stats`]), a study's results files
+//! ([`results`]), the partial aggregates of a study run in shares and their merge ([`partial`],
+//! [`merge`]), figures ([`plot`], [`figures`]), the study's self-contained HTML report
+//! ([`report`]), the Rerun recording ([`recorder`], [`study_log`]) and its viewer layout
+//! ([`blueprint`]), the terminal progress ([`progress`]) and end-of-study tables ([`table`]), CSV
+//! of serde rows ([`tabular`]), and the one atomic file writer ([`atomic`]). The only crate of the
+//! workspace that depends on rerun.
 
 #![forbid(unsafe_code)]
 

@@ -69,8 +69,9 @@ pub struct Partial {
     pub share: Share,
     /// Statistics per point (every point of the plan; empty where the share has no run).
     pub stats: Vec<PointStats>,
-    /// What each of the share's runs with a record adds to its point's statistics, in run order: replayed in run
-    /// order over all partials, they give the statistics a local study computes, bit for bit.
+    /// What each of the share's runs with a record adds to its point's statistics, in run
+    /// order: replayed in run order over all partials, they give the statistics a local study
+    /// computes, bit for bit.
     pub contributions: Vec<Contribution>,
     /// The share's runs that failed: stopped by a guard, or lost (crashed, killed, stalled) on
     /// every attempt.

@@ -1,7 +1,7 @@
 //! What a study's Rerun recording shows of its finished runs: as each run ends, its energy
-//! residual, its point's V_x so far and the snapshot and trajectory of each point's first seed;
-//! as each point's last run ends, the point's V_x with its standard error and its profiles. The live aggregator and
-//! `beltsim aggregate` (which logs a study that ran elsewhere) share it.
+//! residual, its point's V_x so far and the snapshot and trajectory of each point's first seed; as
+//! each point's last run ends, the point's V_x with its standard error and its profiles. The live
+//! aggregator and `beltsim aggregate` (which logs a study that ran elsewhere) share it.
 
 use std::path::Path;
 

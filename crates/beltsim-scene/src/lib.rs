@@ -1,8 +1,8 @@
 //! # beltsim-scene
 //!
 //! Scene files: TOML with the units in the key names (`frequency_hz`, `width_d`, where `_d` means
-//! "in units of the mean diameter `<d>`" and `_g` "in units of g"). Every key has the paper's
-//! value as its default (see `configs/paper/scenes/default.toml`), unknown keys are rejected, and every
+//! "in units of the mean diameter `<d>`" and `_g` "in units of g"). Every key has the paper's value
+//! as its default (see `configs/paper/scenes/default.toml`), unknown keys are rejected, and every
 //! physically invalid value is refused with the file, the key and the reason.
 //!
 //! `--set key=value` overrides are applied to the parsed TOML tree before it is checked, so

@@ -270,8 +270,8 @@ impl Scene {
     /// Check the time step against the stability bounds (the error names `integrator.dt_s`) and
     /// the contacts against the scene's fastest impact (`contact.stiffness_g_m_per_d`).
     ///
-    /// Then the run's resources ([`phys::resources::estimate`]): a run that would need more memory than
-    /// `limits.max_memory_gib` (default: this machine's) or more particle-steps than
+    /// Then the run's resources ([`phys::resources::estimate`]): a run that would need more memory
+    /// than `limits.max_memory_gib` (default: this machine's) or more particle-steps than
     /// `limits.max_particle_steps` is refused, with the estimate and the key that sets it.
     pub fn check_stability(&self, file: &str) -> Result<phys::StabilityReport, SceneError> {
         let (model, protocol) = self.to_kernel();

@@ -1,7 +1,8 @@
 //! The study report in a real browser: a tiny study writes `report.html` at its end, `beltsim
-//! report` writes it again on demand, with the failed runs and their reasons; headless Chromium (driven over the DevTools protocol
-//! by `tests/browser_check.py`) shows it without a console error, with every figure and
-//! picture at a non-zero size, and with the V_x table's numbers equal to `results.csv`.
+//! report` writes it again on demand, with the failed runs and their reasons; headless Chromium
+//! (driven over the DevTools protocol by `tests/browser_check.py`) shows it without a console
+//! error, with every figure and picture at a non-zero size, and with the V_x table's numbers equal
+//! to `results.csv`.
 
 mod common;
 

@@ -1,8 +1,8 @@
 //! The test of the list's validity on the discs' moves since its build, each disc with a skin
 //! of its own (see [`Moves`]).
 
-/// The test of [`super::VerletList::holds_after_moves`] on the discs' moves `u_i = (ux, uz)` since a
-/// build, each disc with its own skin `s_i`. A pair the build left out was at least
+/// The test of [`super::VerletList::holds_after_moves`] on the discs' moves `u_i = (ux, uz)`
+/// since a build, each disc with its own skin `s_i`. A pair the build left out was at least
 /// `r_i + r_j + s_i + s_j` apart then, so it cannot touch while `|u_i - u_j| <= s_i + s_j`:
 /// a move the whole bed shares (its flight, its bounce with the belt, its transport) spends no
 /// skin, and a fast disc given a wide skin at the build spends its own. Two moves `D` apart
