@@ -3,11 +3,23 @@
 //! and beside them the co-moments with each run's size draw, from which the control-variate
 //! (size-adjusted) means and their errors come ([`beltsim_stats::control`]).
 
+use beltsim_stats::control::t_one_sigma;
 use beltsim_stats::{Adjusted, CoRunning, Running};
 use serde::{Deserialize, Serialize};
 
 use crate::record::RunRecord;
 use crate::run_metrics::SizeControl;
+
+/// The standard error of the mean of `r`'s values widened by the Student-t factor of `n - 1`
+/// degrees of freedom ([`t_one_sigma`]), so that `mean ± it` is a 68.27% interval however few
+/// the values (from two values the plain standard error is below a third of the true one a
+/// quarter of the time: it is `|Z|` times it, Z normal). NaN for fewer than two values.
+pub fn one_sigma(r: &Running) -> f64 {
+    if r.n < 2 {
+        return f64::NAN;
+    }
+    r.sem() * t_one_sigma(r.n - 1)
+}
 
 /// Ensemble statistics of one point, mergeable.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -162,10 +174,13 @@ impl PointStats {
         self.ux_cv.get(k)?.adjusted(self.size_expected_d)
     }
 
-    /// The standard error an adaptive study stops on: the size-adjusted one where it exists
-    /// (three seeds and more), the plain one otherwise.
+    /// The standard error an adaptive study stops on, a 68.27% half-width also for few seeds:
+    /// the size-adjusted one where it exists (three seeds and more; widened by the Student-t
+    /// factor of its fit's degrees of freedom), else the plain one widened by that of `n - 1`
+    /// ([`one_sigma`]: 1.84x at two seeds, 1.20x at four); NaN for fewer than two.
     pub fn vx_sem_best(&self) -> f64 {
-        self.vx_adjusted().map_or(self.vx_sem(), |a| a.sem)
+        self.vx_adjusted()
+            .map_or_else(|| one_sigma(&self.vx), |a| a.sem)
     }
 
     /// Standard error of the mean V_x across seeds (NaN for one seed).
@@ -181,5 +196,29 @@ impl PointStats {
         } else {
             self.vx_within_var_sum.sqrt() / self.vx.n as f64
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn few_seeds_widen_the_error_an_adaptive_study_stops_on() {
+        let mut s = PointStats::default();
+        s.vx.push(0.10);
+        assert!(s.vx_sem_best().is_nan(), "one seed has no error");
+        s.vx.push(0.12);
+        // Two seeds: the plain error |a - b| / 2 = 0.01, times the t quantile of one degree of
+        // freedom at Phi(1), a Cauchy one: tan(pi (Phi(1) - 1/2)) = 1.8373.
+        assert!((s.vx_sem() - 0.01).abs() < 1e-15);
+        let t1 = (std::f64::consts::PI * (0.841_344_746_068_542_9 - 0.5)).tan();
+        let best = s.vx_sem_best();
+        assert!(
+            (best / 0.01 - t1).abs() < 1e-9 * t1,
+            "{best} against {}",
+            0.01 * t1
+        );
+        assert!((t1 - 1.8373).abs() < 1e-4);
     }
 }

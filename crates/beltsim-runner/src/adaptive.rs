@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use beltsim_output::atomic::write_atomic;
-use beltsim_output::point_stats::PointStats;
+use beltsim_output::point_stats::{self, PointStats};
 use beltsim_output::record::RunRecord;
 use beltsim_study::{describe, Plan, RunSpec, Target};
 use serde::{Deserialize, Serialize};
@@ -108,11 +108,13 @@ impl Adaptive {
         (s, core)
     }
 
+    /// The largest error of rho(z) over the bins seen by two seeds or more, each a 68.27%
+    /// half-width ([`point_stats::one_sigma`]).
     fn rho_sem_max(s: &PointStats) -> f64 {
         s.rho
             .iter()
             .filter(|r| r.n >= 2)
-            .map(|r| r.sem())
+            .map(point_stats::one_sigma)
             .fold(f64::NAN, f64::max)
     }
 
@@ -120,7 +122,8 @@ impl Adaptive {
         let Some(t) = &plan.target else {
             return true;
         };
-        // The size-adjusted error where it exists (3 seeds and more), the plain one before.
+        // Each error a 68.27% half-width: the size-adjusted one where it exists (3 seeds and
+        // more), the plain one widened by Student's t before.
         let vx_ok = t
             .vx_sem_m_s
             .is_none_or(|v| s.vx.n >= 2 && s.vx_sem_best() <= v);

@@ -70,10 +70,13 @@ pub struct StudyMeta {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Target {
-    /// Standard error of the point's V_x across seeds to reach (m/s).
+    /// Standard error of the point's V_x across seeds to reach (m/s), judged as a 68.27%
+    /// half-width: the size-adjusted error from three seeds on, the plain one widened by
+    /// Student's t (1.84x) at two.
     #[serde(default)]
     pub vx_sem_m_s: Option<f64>,
-    /// Largest standard error of rho(z) over the bins to reach (1/`<d>`^2).
+    /// Largest standard error of rho(z) over the bins to reach (1/`<d>`^2), each bin's widened
+    /// by Student's t for its seeds.
     #[serde(default)]
     pub rho_sem_per_d2: Option<f64>,
     /// Most seeds per point (default 8x `seeds`).

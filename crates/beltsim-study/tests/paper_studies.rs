@@ -1,6 +1,7 @@
 //! Every figure of the paper has a study in `configs/paper/`: it expands and passes the checks
 //! of every point, its full profile runs at least the paper's lengths (45 transient and 45
-//! averaged cycles) with at least 8 seeds, and its `quick` profile is short.
+//! averaged cycles) with at least 8 seeds, and its `quick` profile is short. The other shipped
+//! studies (`configs/*.toml`) expand too.
 
 use std::path::{Path, PathBuf};
 
@@ -60,4 +61,19 @@ fn figure_3_draws_three_panels() {
     let mut panels: Vec<_> = plan.points.iter().filter_map(|p| p.panel.clone()).collect();
     panels.dedup();
     assert_eq!(panels, ["a", "b", "c"]);
+}
+
+#[test]
+fn the_other_shipped_studies_expand() {
+    // The quickstart: 8 frequencies x 4 seeds; the adaptive example: 2 frequencies, up to 16
+    // seeds each, planned in full.
+    for (file, points, runs, target) in [
+        ("quickstart.toml", 8, 32, false),
+        ("adaptive.toml", 2, 32, true),
+    ] {
+        let plan = Plan::load(&root().join("configs").join(file), None).expect(file);
+        assert_eq!(plan.points.len(), points, "{file}");
+        assert_eq!(plan.runs.len(), runs, "{file}");
+        assert_eq!(plan.target.is_some(), target, "{file}");
+    }
 }
