@@ -23,12 +23,14 @@ pub struct AdaptivePoint {
     pub seeds: u32,
     /// Runs with a record.
     pub runs_done: u32,
-    /// V_x mean and its standard error across seeds (m/s).
+    /// V_x mean across seeds (m/s).
     pub vx_m_s: f64,
-    /// Standard error of V_x (m/s): the size-adjusted one from three seeds on (what the
-    /// target is checked against), the plain one below.
+    /// The error of V_x the target is checked against (m/s), a 68.27% half-width
+    /// ([`PointStats::vx_sem_best`]): the size-adjusted standard error from three seeds on,
+    /// the plain one widened by Student's t at two.
     pub vx_sem_m_s: f64,
-    /// Largest standard error of rho over the bins (1/`<d>`^2).
+    /// Largest error of rho over the bins (1/`<d>`^2), each the plain standard error widened
+    /// by Student's t for its seeds, as the target is checked.
     pub rho_sem_max_per_d2: f64,
     /// Whether every target is met.
     pub met: bool,
