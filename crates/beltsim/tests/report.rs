@@ -260,4 +260,14 @@ fn report_of_a_folder_without_a_study_is_an_input_error() {
     assert!(err.contains(&dir.display().to_string()), "{err}");
     assert!(err.contains("plan.json"), "{err}");
     assert!(!dir.join("report.html").exists());
+    // A run-one folder is named as one, with what draws a single run's figures.
+    std::fs::write(dir.join("result.json"), "{}").expect("result.json");
+    let o = beltsim().arg("report").arg(&dir).output().expect("report");
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("a run-one folder (result.json, no plan.json)") && err.contains("--figures"),
+        "{err}"
+    );
+    assert!(!dir.join("report.html").exists());
 }
