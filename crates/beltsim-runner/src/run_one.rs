@@ -176,13 +176,21 @@ pub fn run(
     println!("results in {}", out_dir.display());
     if figures {
         // After result.json: a figure that cannot be drawn loses none of the results.
-        let written =
-            run_figures(&out_dir, &name, protocol.seed, &model, &output, &s).map_err(|e| {
-                RunError::Internal(e.context(format!(
-                    "the results are in {}, but a figure failed",
-                    out_dir.display()
-                )))
-            })?;
+        let written = run_figures(
+            &out_dir,
+            &name,
+            protocol.seed,
+            &model,
+            &protocol,
+            &output,
+            &s,
+        )
+        .map_err(|e| {
+            RunError::Internal(e.context(format!(
+                "the results are in {}, but a figure failed",
+                out_dir.display()
+            )))
+        })?;
         let names: Vec<String> = written
             .iter()
             .filter_map(|p| p.file_name())

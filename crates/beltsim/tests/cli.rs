@@ -140,8 +140,10 @@ fn run_one_draws_its_figures_when_asked() {
         v["vx"]["mean_m_s"].as_f64().expect("vx"),
         v["vx"]["sem_m_s"].as_f64().expect("sem"),
     );
-    let decimals = (1 - sem.log10().floor() as i32).max(0) as usize;
-    let legend = format!("mean {vx:.decimals$} ± {sem:.decimals$} m/s").replace('-', "\u{2212}");
+    let legend = format!(
+        "mean {} m/s",
+        beltsim_output::figures::run::mean_and_error(vx, sem)
+    );
     let svg = std::fs::read_to_string(out.join("vx_cycles.svg")).expect("svg");
     for text in [
         "tiny, seed 3: V_x per belt cycle, f = 40 Hz",

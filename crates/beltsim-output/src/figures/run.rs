@@ -5,33 +5,27 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use beltsim_physics::{Model, RunOutput, Series};
+use beltsim_physics::{Model, Protocol, RunOutput, Series};
 
 use super::{labels, pictures, Pictured};
 use crate::plot::{self, Curve};
 use crate::summary::Summary;
 
-/// V_x averaged over each belt cycle of a run's series `s`: `(cycle, mean, averaged)` per cycle
-/// with samples, `cycle` counted from 0 at the start of shaking and `averaged` whether the
-/// cycle's first sample lies in the averaging window. A sample at time t (s since shaking
-/// began) belongs to cycle `floor(t f)`, f the belt's frequency (Hz).
-pub fn cycle_means(s: &Series, frequency_hz: f64) -> Vec<(u64, f64, bool)> {
-    let mut cycles: Vec<(u64, f64, usize, bool)> = Vec::new();
-    for (k, (&t, &vx)) in s.time_s.iter().zip(&s.vx_m_s).enumerate() {
-        // A sample at a cycle's start lies on the boundary: the nudge keeps rounding from
-        // putting it into the cycle before.
-        let c = (t * frequency_hz + 1e-9).floor().max(0.0) as u64;
-        match cycles.last_mut() {
-            Some(last) if last.0 == c => {
-                last.1 += vx;
-                last.2 += 1;
-            }
-            _ => cycles.push((c, vx, 1, k >= s.first_averaged)),
-        }
-    }
-    cycles
-        .into_iter()
-        .map(|(c, sum, n, averaged)| (c, sum / n as f64, averaged))
+/// V_x averaged over each belt cycle of a run's series `s`, which holds `samples_per_cycle`
+/// samples of every cycle from the start of shaking ([`Protocol::samples_taken_per_cycle`]):
+/// `(cycle, mean, averaged)` per cycle, `averaged` whether the cycle's first sample lies in
+/// the averaging window.
+pub fn cycle_means(s: &Series, samples_per_cycle: u64) -> Vec<(u64, f64, bool)> {
+    let per = usize::try_from(samples_per_cycle)
+        .unwrap_or(usize::MAX)
+        .max(1);
+    s.vx_m_s
+        .chunks(per)
+        .enumerate()
+        .map(|(c, v)| {
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            (c as u64, mean, c * per >= s.first_averaged)
+        })
         .collect()
 }
 
@@ -54,12 +48,16 @@ pub fn run_figures(
     name: &str,
     seed: u64,
     model: &Model,
+    protocol: &Protocol,
     out: &RunOutput,
     summary: &Summary,
 ) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     let f = model.belt.frequency_hz;
-    let means = cycle_means(&out.series, f);
+    let means = cycle_means(
+        &out.series,
+        protocol.samples_taken_per_cycle(out.steps_per_cycle),
+    );
     let part = |averaged: bool| -> (Vec<f64>, Vec<f64>) {
         means
             .iter()
@@ -167,19 +165,16 @@ mod tests {
 
     #[test]
     fn each_cycle_holds_its_own_samples_and_their_mean() {
-        // 3 Hz, three samples a cycle at t = k (1/3 s / 3), as a run spaces them: t f is not
-        // exact in binary, and at k = 21 it falls just short of cycle 7, which the sample
-        // still opens. V_x = cycle + the sample's place / 10.
+        // Three samples a cycle, as a run takes them. V_x = cycle + the sample's place / 10.
         let n = 24;
         let s = Series {
-            time_s: (0..n).map(|k| k as f64 * (1.0 / 3.0 / 3.0)).collect(),
             vx_m_s: (0..n)
                 .map(|k| (k / 3) as f64 + (k % 3) as f64 / 10.0)
                 .collect(),
             first_averaged: 12,
             ..Series::default()
         };
-        let m = cycle_means(&s, 3.0);
+        let m = cycle_means(&s, 3);
         assert_eq!(m.len(), 8, "{m:?}");
         for (c, &(cycle, mean, averaged)) in m.iter().enumerate() {
             assert_eq!(cycle, c as u64);
