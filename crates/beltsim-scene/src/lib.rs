@@ -24,7 +24,7 @@ mod schema;
 mod validate;
 
 pub use error::SceneError;
-pub use load::{error_location, LoadedScene};
+pub use load::{error_location, FileKind, LoadedScene, SCENE_TABLES};
 pub use overrides::apply_override;
 pub use schema::{
     BeltSpec, BoxSpec, ContactSpec, DampingUnits, DtName, DtSpec, GuardSpec, IntegratorSpec,

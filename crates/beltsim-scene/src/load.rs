@@ -7,6 +7,53 @@ use crate::error::SceneError;
 use crate::overrides::apply_override;
 use crate::schema::Scene;
 
+/// The top-level tables of a scene file (`[scene]`, `[particles]`, ...), as the schema has them.
+pub const SCENE_TABLES: [&str; 11] = [
+    "scene",
+    "particles",
+    "box",
+    "belt",
+    "contact",
+    "obstacle",
+    "integrator",
+    "protocol",
+    "output",
+    "guards",
+    "limits",
+];
+
+/// What a TOML file holds, told by its top-level tables: a study has `[study]`, a scene one of
+/// [`SCENE_TABLES`] and no `[study]`. Every command that takes one kind names the other when it
+/// is given it, rather than reporting an unknown field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FileKind {
+    /// A scene file.
+    Scene,
+    /// A study file.
+    Study,
+    /// Neither (or not TOML).
+    Other,
+}
+
+impl FileKind {
+    /// The kind of the parsed file `tree`.
+    pub fn of(tree: &toml::Table) -> Self {
+        if tree.get("study").is_some_and(toml::Value::is_table) {
+            FileKind::Study
+        } else if tree.keys().any(|k| SCENE_TABLES.contains(&k.as_str())) {
+            FileKind::Scene
+        } else {
+            FileKind::Other
+        }
+    }
+
+    /// The kind of the file whose text is `text` ([`FileKind::Other`] where it is not TOML).
+    pub fn of_text(text: &str) -> Self {
+        text.parse::<toml::Table>()
+            .map_or(FileKind::Other, |t| Self::of(&t))
+    }
+}
+
 /// A scene with where it came from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LoadedScene {
@@ -90,10 +137,11 @@ impl Scene {
                 reason: format!("{}{at}", e.message().trim()),
             }
         })?;
-        if let Some(study) = tree.get("study").and_then(toml::Value::as_table) {
+        if FileKind::of(&tree) == FileKind::Study {
             // A study file given where a scene belongs: say so, rather than "unknown field".
-            let scene = study
-                .get("scene")
+            let scene = tree
+                .get("study")
+                .and_then(|s| s.get("scene"))
                 .and_then(toml::Value::as_str)
                 .map(|s| format!("; its scene is `{s}` (study.scene), relative to the study file"))
                 .unwrap_or_default();
@@ -173,4 +221,43 @@ fn locate_key(tree: &toml::Table, msg: &str) -> String {
     let mut found = None;
     walk(tree, "", &field, &mut found);
     found.unwrap_or(field)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scene_tables_are_the_schemas() {
+        // Each listed table is one the schema takes; an unlisted one is refused, and the
+        // refusal's list of the schema's tables is this list.
+        for t in SCENE_TABLES {
+            let text = if t == "obstacle" {
+                "[obstacle]\ndiameter_d = 1.0\n".to_string()
+            } else {
+                format!("[{t}]\n")
+            };
+            toml::from_str::<Scene>(&text).unwrap_or_else(|e| panic!("[{t}]: {e}"));
+        }
+        let e = toml::from_str::<Scene>("[bogus]\n").expect_err("unknown table");
+        let msg = e.message();
+        let listed: Vec<&str> = msg.split('`').skip(3).step_by(2).collect();
+        assert_eq!(listed, SCENE_TABLES, "{msg}");
+    }
+
+    #[test]
+    fn a_file_is_told_by_its_tables() {
+        assert_eq!(
+            FileKind::of_text("[study]\nname = \"s\"\n"),
+            FileKind::Study
+        );
+        assert_eq!(FileKind::of_text("[study]\n[belt]\n"), FileKind::Study);
+        assert_eq!(
+            FileKind::of_text("[belt]\nfrequency_hz = 20.0\n"),
+            FileKind::Scene
+        );
+        assert_eq!(FileKind::of_text("# all defaults\n"), FileKind::Other);
+        assert_eq!(FileKind::of_text("[studdy]\n"), FileKind::Other);
+        assert_eq!(FileKind::of_text("not = = toml"), FileKind::Other);
+    }
 }

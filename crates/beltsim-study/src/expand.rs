@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use beltsim_scene::ranges::number;
-use beltsim_scene::{Scene, SceneError};
+use beltsim_scene::{FileKind, Scene, SceneError};
 
 use crate::plan::{
     describe, Plan, Point, RunSpec, DEFAULT_CHECKPOINT_EVERY_S, MIN_DEFAULT_STALL_TIMEOUT_S,
@@ -218,22 +218,20 @@ impl Plan {
     pub fn load(path: &Path, profile: Option<&str>) -> Result<Plan, StudyError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| err(path, "", format!("cannot read the study file: {e}")))?;
-        let is_scene = text.parse::<toml::Table>().is_ok_and(|t| {
-            !t.contains_key("study") && t.get("scene").is_some_and(toml::Value::is_table)
-        });
-        if is_scene {
-            // A scene given where a study belongs: say so, rather than "unknown field `scene`".
-            return Err(err(
-                path,
-                "study",
-                format!(
-                    "this is a scene file, not a study (it has [scene] and no [study]): run it \
-                     once with `beltsim run-one {}`, or name it in a study file's `study.scene`",
-                    path.display()
-                ),
-            ));
-        }
         let sf: StudyFile = toml::from_str(&text).map_err(|e| {
+            if FileKind::of_text(&text) == FileKind::Scene {
+                // A scene given where a study belongs: say so, rather than "unknown field".
+                return err(
+                    path,
+                    "study",
+                    format!(
+                        "this is a scene file, not a study (it has scene tables and no [study]): \
+                         run it once with `beltsim run-one {}`, or name it in a study file's \
+                         `study.scene`",
+                        path.display()
+                    ),
+                );
+            }
             let (key, at) = beltsim_scene::error_location(&text, &e);
             err(path, &key, format!("{}{at}", e.message().trim()))
         })?;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use beltsim_physics::{Model, Protocol};
-use beltsim_scene::Scene;
+use beltsim_scene::{FileKind, Scene};
 use beltsim_study::Plan;
 
 use crate::error::{AnalysisError, AnalysisResult};
@@ -48,7 +48,7 @@ pub struct Args {
 pub(super) fn load_scene(args: &Args) -> AnalysisResult<(Scene, String)> {
     let text = std::fs::read_to_string(&args.path)
         .with_context(|| format!("cannot read {}", args.path.display()))?;
-    if text.lines().any(|l| l.trim() == "[study]") {
+    if FileKind::of_text(&text) == FileKind::Study {
         let plan = Plan::load(&args.path, None)?;
         let point = plan
             .points
