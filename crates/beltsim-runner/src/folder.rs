@@ -50,9 +50,16 @@ pub fn prepare(args: &RunArgs) -> RunResult<(PathBuf, Plan)> {
         .clone()
         .or_else(|| Plan::default_output(study))
         .unwrap_or_else(|| PathBuf::from("out").join(&plan.name));
+    let plan_path = dir.join(PLAN_FILE);
+    // A single run's folder: the study's files there would mix with its results.
+    if !plan_path.exists() && dir.join("result.json").is_file() {
+        return Err(RunError::Input(format!(
+            "{} holds a single run's results (run-one's result.json); give the study another --out",
+            dir.display()
+        )));
+    }
     std::fs::create_dir_all(dir.join("runs"))
         .with_context(|| format!("cannot create {}", dir.display()))?;
-    let plan_path = dir.join(PLAN_FILE);
     if plan_path.exists() {
         let old = load_plan(&dir).map_err(anyhow::Error::from)?;
         if old.runs != plan.runs || old.points != plan.points || old.scene_file != plan.scene_file {

@@ -34,6 +34,17 @@ pub enum PlanFileError {
         /// Why (in the message, not a source: an error chain would print it twice).
         cause: std::io::Error,
     },
+    /// The folder is a single run's (`beltsim run-one`): its `result.json`, no plan.
+    #[error(
+        "{}: a run-one folder (result.json, no plan.json), not a study's: the study commands \
+         (run --resume, aggregate, report) take a study's output folder; `beltsim run-one ... \
+         --figures` draws a single run's figures",
+        dir.display()
+    )]
+    RunOneFolder {
+        /// The folder.
+        dir: PathBuf,
+    },
     /// The file is not a plan of this beltsim.
     #[error("{}: not a study plan: {cause}", path.display())]
     Parse {
@@ -49,6 +60,11 @@ pub fn load_plan(dir: &Path) -> Result<Plan, PlanFileError> {
     let path = dir.join(PLAN_FILE);
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
+        Err(_) if !path.exists() && dir.join("result.json").is_file() => {
+            return Err(PlanFileError::RunOneFolder {
+                dir: dir.to_path_buf(),
+            })
+        }
         Err(cause) => return Err(PlanFileError::Read { path, cause }),
     };
     serde_json::from_str(&text).map_err(|cause| PlanFileError::Parse { path, cause })

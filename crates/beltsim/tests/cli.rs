@@ -166,6 +166,36 @@ fn run_one_draws_its_figures_when_asked() {
     }
 }
 
+/// A run-one folder is neither a study's output nor a place for one: a study into it, a
+/// resume and an aggregate of it are refused, naming it, and nothing is written there.
+#[test]
+fn a_run_one_folder_is_not_taken_for_a_study() {
+    let out = tmp("run-one-folder");
+    let o = tiny_run_one(&out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let study = root().join("configs/quickstart.toml");
+    let o = beltsim()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .arg(&study)
+        .output()
+        .expect("run");
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("holds a single run's results"), "{e}");
+    assert!(!out.join("plan.json").exists() && !out.join("runs").exists());
+    for args in [&["run", "--resume"][..], &["aggregate"][..]] {
+        let o = beltsim().args(args).arg(&out).output().expect("run");
+        assert!(!o.status.success(), "{args:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            e.contains("a run-one folder (result.json, no plan.json)"),
+            "{args:?}: {e}"
+        );
+    }
+    assert!(!out.join("plan.json").exists());
+}
+
 /// Numbers on the command line out of their range are refused before anything runs, with the
 /// option, the value and the range; so are a bench filter that matches no case, a scene file
 /// that is not there (its message without an empty key) and a run-one into a study's folder.

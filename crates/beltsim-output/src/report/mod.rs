@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use base64::Engine as _;
-use beltsim_study::{load_plan, Plan};
+use beltsim_study::{load_plan, Plan, PlanFileError};
 
 use self::html::{esc, figure, num, pairs, table};
 use self::invocation::Invocation;
@@ -40,18 +40,13 @@ impl std::error::Error for NotAStudy {}
 
 /// Write `dir/report.html` from the folder's plan, results, invocations, figures and notes.
 /// A folder without `plan.json` or `results.json` is a [`NotAStudy`] error (a run-one folder
-/// named as one).
+/// named as one, [`PlanFileError::RunOneFolder`]).
 pub fn write(dir: &Path) -> Result<PathBuf> {
-    if !dir.join(beltsim_study::PLAN_FILE).exists() && dir.join("result.json").is_file() {
-        // A single run's folder: its figures come from run-one itself.
-        return Err(NotAStudy(format!(
-            "{}: a run-one folder (result.json, no plan.json), not a study's: `beltsim report` \
-             is for a study; `beltsim run-one ... --figures` draws a single run's figures",
-            dir.display()
-        ))
-        .into());
-    }
-    let plan = load_plan(dir).map_err(|e| NotAStudy(format!("{}: {e}", dir.display())))?;
+    let plan = load_plan(dir).map_err(|e| match e {
+        // Its message names the folder already.
+        PlanFileError::RunOneFolder { .. } => NotAStudy(e.to_string()),
+        e => NotAStudy(format!("{}: {e}", dir.display())),
+    })?;
     if !dir.join("results.json").is_file() {
         return Err(NotAStudy(format!(
             "{}: no results.json yet (run the study, or beltsim aggregate {} for one run in shares)",
