@@ -94,10 +94,8 @@ pub fn vx_table(results: &Results) -> String {
     out
 }
 
-/// Print (to stderr) the failed runs and, by task, the missing ones with the command that
-/// finishes them.
-pub fn print_missing(a: &Merged) {
-    let r = &a.results;
+/// Print (to stderr) the study's failed runs, if any, and where their reasons are.
+pub fn print_failed(r: &Results) {
     if !r.failed_runs.is_empty() {
         eprintln!(
             "{} runs failed: {} (each one's reason in runs/run-NNNNN.failed.txt)",
@@ -105,6 +103,13 @@ pub fn print_missing(a: &Merged) {
             id_list(&r.failed_runs)
         );
     }
+}
+
+/// Print (to stderr) the failed runs and, by task, the missing ones with the command that
+/// finishes them.
+pub fn print_missing(a: &Merged) {
+    let r = &a.results;
+    print_failed(r);
     if a.complete() {
         return;
     }

@@ -8,7 +8,7 @@ use anyhow::Context;
 use beltsim_output::merge::merge_partials;
 use beltsim_output::report::{self, invocation, NotAStudy};
 use beltsim_output::results;
-use beltsim_output::table::{id_list, print_missing, print_table};
+use beltsim_output::table::{print_failed, print_missing, print_table};
 
 use crate::coordinator;
 use crate::error::{RunError, RunResult};
@@ -27,13 +27,7 @@ pub fn study(args: RunArgs) -> RunResult<()> {
     if args.share.is_none() {
         finish(&o.dir, started, quiet);
     }
-    if !o.results.failed_runs.is_empty() {
-        eprintln!(
-            "{} runs failed: {} (each one's reason in runs/run-NNNNN.failed.txt)",
-            o.results.failed_runs.len(),
-            id_list(&o.results.failed_runs)
-        );
-    }
+    print_failed(&o.results);
     if let Some(signal) = o.interrupted {
         return Err(RunError::Interrupted(signal));
     }
