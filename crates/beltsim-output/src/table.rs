@@ -18,6 +18,26 @@ pub fn id_list(ids: &[u32]) -> String {
     s.join(", ")
 }
 
+/// A number in a printed table, fixed to `digits` decimals; "-" where it has no value (NaN:
+/// the error of one seed, a figure that does not apply to the row).
+pub fn fixed(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "-".into()
+    }
+}
+
+/// A number in a printed table in scientific notation of `digits` decimals; "-" where it has
+/// no value.
+pub fn sci(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$e}")
+    } else {
+        "-".into()
+    }
+}
+
 /// Print the summary table of a study's V_x rows, and where its results are.
 pub fn print_table(results: &Results, dir: &Path) {
     print!("{}", vx_table(results));
@@ -32,13 +52,7 @@ pub fn print_table(results: &Results, dir: &Path) {
 /// seeds, the one from the runs' own time averages, and the seeds; "-" where a figure has no
 /// value (one seed). Each column as wide as its widest cell; numbers right-aligned.
 pub fn vx_table(results: &Results) -> String {
-    let number = |v: f64| {
-        if v.is_finite() {
-            format!("{v:.6}")
-        } else {
-            "-".to_string()
-        }
-    };
+    let number = |v: f64| fixed(v, 6);
     let axes: Vec<&str> = if results.axes.is_empty() {
         vec!["parameters"]
     } else {
@@ -202,6 +216,16 @@ mod tests {
             lines[2],
             "1      120.0              independent           0.247043         -    0.000437      1"
         );
+    }
+
+    #[test]
+    fn a_number_without_a_value_prints_as_a_dash() {
+        assert_eq!(super::sci(1.2345e-3, 2), "1.23e-3");
+        assert_eq!(super::fixed(0.054017, 5), "0.05402");
+        for v in [f64::NAN, f64::INFINITY] {
+            assert_eq!(super::sci(v, 2), "-");
+            assert_eq!(super::fixed(v, 3), "-");
+        }
     }
 
     #[test]

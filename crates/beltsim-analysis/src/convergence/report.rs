@@ -7,6 +7,7 @@ use anyhow::Result;
 use beltsim_output::atomic::write_atomic;
 use beltsim_output::plot::{self, log10, Curve};
 use beltsim_output::recorder::Recorder;
+use beltsim_output::table::{fixed, sci};
 use beltsim_output::tabular::write_rows_csv as write_csv;
 use serde::Serialize;
 
@@ -99,25 +100,6 @@ pub(super) fn finish(out: &Path, report: &Report<'_>) -> Result<()> {
     Ok(())
 }
 
-/// `v` in scientific notation of `digits` decimals, or "-" where it has no value (NaN: a
-/// column that does not apply to the row, a fit that could not be made).
-fn sci(v: f64, digits: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.digits$e}")
-    } else {
-        "-".into()
-    }
-}
-
-/// `v` fixed to `digits` decimals, or "-" where it has no value.
-fn fixed(v: f64, digits: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.digits$}")
-    } else {
-        "-".into()
-    }
-}
-
 fn print_report(out: &Path, r: &Report<'_>) {
     let s = r.summary;
     println!("statistical error of V_x ({} seeds):", s.seeds);
@@ -194,17 +176,4 @@ fn print_report(out: &Path, r: &Report<'_>) {
         }
     }
     println!("written to {}", out.display());
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_number_without_a_value_prints_as_a_dash() {
-        assert_eq!(super::sci(1.2345e-3, 2), "1.23e-3");
-        assert_eq!(super::fixed(0.054017, 5), "0.05402");
-        for v in [f64::NAN, f64::INFINITY] {
-            assert_eq!(super::sci(v, 2), "-");
-            assert_eq!(super::fixed(v, 3), "-");
-        }
-    }
 }
